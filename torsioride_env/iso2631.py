@@ -255,12 +255,32 @@ def analog_ss(name: str):
     first on the input), so A is block lower-triangular with entries of the
     order of the section frequencies in rad/s.  ``x' = A x + B u, y = C x + D u``.
     """
-    secs, k = _sections(weighting_params(name))
+    A, B, C, D, _ = _cascade(weighting_params(name))
+    return A, B, C, D
+
+
+def analog_ss_band_tap(name: str):
+    """:func:`analog_ss` plus ``C_band`` (1 x n): the output of the cascade's first two sections.
+
+    The first two sections are the band-limiting filter Hh * Hl (ISO 2631-1 factorises every
+    weighting as H = Hh Hl Ht Hs).  When they equal the ``"band"`` filter (f1 = 0.4 Hz,
+    f2 = 100 Hz, Q = 1/sqrt 2, as for Wk, Wd, We, Wc, Wj), ``C_band x`` is exactly the
+    band-limited ("unweighted") signal, with no states of its own; ``ValueError`` otherwise.
+    """
+    p, b = weighting_params(name), weighting_params("band")
+    if (p.f1, p.f2, p.q1, p.q2) != (b.f1, b.f2, b.q1, b.q2):
+        raise ValueError(f"weighting {name!r} does not share the band-limiting filter of 'band'")
+    return _cascade(p)
+
+
+def _cascade(p: WeightingParams):
+    secs, k = _sections(p)
     A = np.zeros((0, 0))
     B = np.zeros((0, 1))
     C = np.zeros((1, 0))
     D = np.array([[1.0]])
-    for sec in secs:
+    C_band = None
+    for i, sec in enumerate(secs):
         a2, b2, c2, d2 = _section_ss(sec)
         n1 = A.shape[0]
         An = np.zeros((n1 + 2, n1 + 2))
@@ -271,8 +291,14 @@ def analog_ss(name: str):
         Cn = np.hstack([d2 @ C, c2])
         Dn = d2 @ D
         A, B, C, D = An, Bn, Cn, Dn
+        if i == 1:  # after the high pass and the low pass: the band-limited signal (gain 1)
+            if np.any(D != 0):
+                raise ValueError("the band-limiting sections must be strictly proper")
+            C_band = C.copy()
+    n = A.shape[0]
+    C_band = np.hstack([C_band, np.zeros((1, n - C_band.shape[1]))])
     # distribute K over output
-    return A, B, k * C, k * D
+    return A, B, k * C, k * D, C_band
 
 
 # ---------------------------------------------------------------------------

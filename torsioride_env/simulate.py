@@ -4,9 +4,10 @@ Units: SI (s, m, rad, N, N m); accelerations m/s^2 and rad/s^2.
 
 State (per vehicle) ``x = [q, qd, xf]``: the model coordinates (reduced, see
 :class:`torsioride_env.model.RideModel`), their rates, and the states of the ISO 2631-1
-filters (Wd, Wd, Wk, We, We on seat x, y, z, roll, pitch; then the band-limiting filter on
-the same five), which are part of the same linear system so that the weighted signals are
-exact.  Inputs: ``w = [z0 (4), z0d (4)]`` tire elevations and rates (held over a step at the
+filters (Wd, Wd, Wk, We, We on seat x, y, z, roll, pitch), which are part of the same linear
+system so that the weighted signals are exact.  Each weighting is a cascade whose first stage is
+the band-limiting filter Hh Hl; its output is the "unweighted" (0.4-100 Hz) signal, read from
+the same states (``filter_out`` rows 5-9).  Inputs: ``w = [z0 (4), z0d (4)]`` tire elevations and rates (held over a step at the
 mean of its end values), ``tau`` (8) torsion-bar torques in addition to the damping that
 is built into the matrices, ``f_lift`` (4) vertical tire forces that cancel tension when a
 tire leaves the ground (eq. 19 of the paper).
@@ -47,8 +48,11 @@ from . import iso2631
 from .model import SEAT_OUTPUTS, RideModel
 from .spectral import UNWEIGHTED, WEIGHTING_OF
 
-FILTER_CHANNELS = tuple((f"w_{a}", WEIGHTING_OF[a], k) for k, a in enumerate(SEAT_OUTPUTS)) + tuple(
-    (f"u_{a}", UNWEIGHTED, k) for k, a in enumerate(SEAT_OUTPUTS))
+#: one ISO weighting filter per seat channel; its band-limiting stage (Hh Hl, the first 4 of its
+#: states) is the "unweighted" (UNWEIGHTED = "band", 0.4-100 Hz) signal of that channel, read from
+#: the same states (iso2631.analog_ss_band_tap), so no separate band filters are integrated
+FILTER_CHANNELS = tuple((f"w_{a}", WEIGHTING_OF[a], k) for k, a in enumerate(SEAT_OUTPUTS))
+assert UNWEIGHTED == "band"  # the tap is the "band" filter (checked per weighting in analog_ss_band_tap)
 
 
 def _block_diag(blocks):
@@ -92,7 +96,7 @@ class ContinuousRide:
             return ContinuousRide(model, ct_base, Am, Bm, Ca, Da, 0)
         Afs, Bfs, Cfs = [], [], []
         for _, wname, k in FILTER_CHANNELS:
-            Af, Bf, Cf, Df = iso2631.analog_ss(wname)
+            Af, Bf, Cf, Df, _ = iso2631.analog_ss_band_tap(wname)
             if np.any(np.asarray(Df) != 0):
                 raise ValueError(f"weighting {wname} has a feed-through term; not supported")
             Afs.append(np.asarray(Af, float))
@@ -108,12 +112,13 @@ class ContinuousRide:
     @cached_property
     def filter_out(self) -> np.ndarray:
         """(10 x ns): weighted (5) then band-limited unweighted (5) seat signals from the state."""
-        blocks = []
+        w, u = [], []
         for _, wname, _ in FILTER_CHANNELS:
-            _, _, Cf, _ = iso2631.analog_ss(wname)
-            blocks.append(np.asarray(Cf, float).reshape(1, -1))
+            _, _, Cf, _, Cb = iso2631.analog_ss_band_tap(wname)
+            w.append(np.asarray(Cf, float).reshape(1, -1))
+            u.append(np.asarray(Cb, float).reshape(1, -1))
         n2 = 2 * self.model.n
-        return np.hstack([np.zeros((len(blocks), n2)), _block_diag(blocks)])
+        return np.hstack([np.zeros((2 * len(w), n2)), np.vstack([_block_diag(w), _block_diag(u)])])
 
 
 def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

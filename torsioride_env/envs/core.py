@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg.blas import dgemm as _dgemm
 
 from .. import iso2631, terrain
 from ..model import COORDS, SEAT_OUTPUTS, assemble
@@ -38,8 +39,20 @@ from ..params import LOADS, load_params
 from ..simulate import DiscreteRide, quasi_static_state
 from ..spectral import EXPOSURE_HOURS, terrain_spec
 
+try:  # the gufunc behind numpy.linalg.inv, without its per-call checks (the matrices are ours)
+    from numpy.linalg import _umath_linalg as _ul
+
+    def _inv(a):
+        return _ul.inv(a, signature="d->d")
+except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
+    _inv = np.linalg.inv
+
 AXLES = ("front", "rear", "both")
 OBS_MODES = ("sensors", "state")
+#: batches from this many rows invert the implicit damper matrices by a vectorised sweep
+GJ_MIN_ROWS = 64
+#: control steps per product of the passive pre-roll
+PREROLL_BLOCK = 10
 OBS_CLIP = 10.0  # every scaled observation entry lies in [-OBS_CLIP, OBS_CLIP]
 
 # fixed observation scales (SI unit per 1.0 of observation)
@@ -51,6 +64,8 @@ SCALE_POS = 0.05  # m (translations in "state" mode)
 SCALE_ANG = 0.05  # rad (rotations in "state" mode)
 SCALE_VEL = 0.5  # m/s (translational velocities in "state" mode)
 _ROT_COORDS = {"phi", "theta"}
+#: coordinates drawn by render.py (always among the outputs)
+RENDER_COORDS = ("z_s", "phi_s", "theta_s", "z_uf", "phi_uf", "z_ur", "phi_ur")
 
 
 def _is_rot(coord: str) -> bool:
@@ -184,6 +199,7 @@ class BatchState:
     seed: list = field(default_factory=list)
     wrow: np.ndarray | None = None  # terrain row of each state row
     n: int = 0  # real rows (a single vehicle carries one mirrored dummy row)
+    work: dict = field(default_factory=dict)  # work arrays by row count (RideCore._work)
 
 
 class RideCore:
@@ -255,6 +271,7 @@ class RideCore:
         # output matrix at a control instant: [x, w_held, tau (nb), f_lift (4)] -> outputs
         self._build_outputs()
         self._build_fused()
+        self._build_preroll()
         lag = cfg.actuator_lag
         Tc = cfg.control_period
         self.lag_end = math.exp(-Tc / lag) if lag > 0 else 0.0  # weight of the previous value at the end
@@ -269,7 +286,15 @@ class RideCore:
         self.n_control = cfg.preroll_steps + cfg.episode_steps
         self.ct_min_bars = np.repeat(self.ct_min, 2)
         self.F0_g = np.tile(self.F0, g)
+        self.negF0_g = -self.F0_g
         self.eye_nb = np.eye(self.nb)
+        # python-float copies for single_result
+        self.w_comfort_f = self.w_comfort.tolist()
+        self.a8_factor = float(iso2631.a8(1.0, EXPOSURE_HOURS))
+        self.inv_nl = 1.0 / self.nl
+        self.ct_min_l = self.ct_min.tolist()
+        self.unit_slope_l = self.unit_slope.tolist()
+        self.G_neg = -self.sub_list[0].G
 
     # ------------------------------------------------------------------ fused control step
     def _build_fused(self):
@@ -335,14 +360,19 @@ class RideCore:
         # corrections: H[j][i] maps tau_i to r_j, CU[j][i] tau_i to F_j (i < j)
         H = [[((bro @ (Phi - np.eye(ns)) @ P[j - 1 - i] @ U) / h).T for i in range(j)] for j in range(g)]
         CU = [[(Ct @ P[j - 1 - i] @ U).T for i in range(j)] for j in range(g)]
-        # final: [tau_0 .. tau_{g-1}] -> [x_g corr (ns) | out corr (n_out)]
-        C = np.zeros((g * nb, ns + n_out))
+        # final: [tau_0 .. tau_{g-1}] -> corrections in the column layout of A (zero on the r_j)
+        C = np.zeros((g * nb, A.shape[1]))
+        f0, o0 = ns + g * nb, ns + g * nb + 4 * g
         for i in range(g):
             Xc = (P[g - 1 - i] @ U).T  # (nb, ns)
             C[nb * i:nb * (i + 1), :ns] = Xc
-            C[nb * i:nb * (i + 1), ns:] = Xc @ Ox
-        C[nb * (g - 1):, ns:] += Otau
-        self.fused = dict(A=np.ascontiguousarray(A), H=H, CU=CU, C=np.ascontiguousarray(C), n_in=n_in,
+            C[nb * i:nb * (i + 1), o0:] = Xc @ Ox
+            for j in range(i + 1, g):
+                C[nb * i:nb * (i + 1), f0 + 4 * j:f0 + 4 * (j + 1)] = CU[j][i]
+        C[nb * (g - 1):, o0:] += Otau
+        # Hc[j]: [tau_0 .. tau_{j-1}] -> r_j correction (one product per internal step)
+        Hc = [None] + [np.ascontiguousarray(np.vstack(H[j])) for j in range(1, g)]
+        self.fused = dict(A=np.ascontiguousarray(A), Hc=Hc, C=np.ascontiguousarray(C), n_in=n_in,
                           n_out=n_out)
 
     # ------------------------------------------------------------------ outputs
@@ -371,8 +401,18 @@ class RideCore:
             rows_x.append(d.bar_rot[b]); rows_u.append(z); names.append(f"rot_bar{b}")
         for b in self.bars:
             rows_x.append(d.bar_rate[b]); rows_u.append(z); names.append(f"rate_bar{b}")
-        Ox = np.array(rows_x).T  # (ns, n_out)
-        Ou = np.array(rows_u).T  # (20, n_out)
+        # keep only what the step needs (every output column costs a column of the fused product):
+        # seat accelerations, the ISO filter outputs, the chassis-side bar rotation and rate of each
+        # link, the gyro rates, the coordinates the renderer draws, and in "state" mode all of q, qd
+        keep = set([f"acc_{a}" for a in SEAT_OUTPUTS] + [f"q_{c}" for c in RENDER_COORDS]
+                   + ["qd_phi_s", "qd_theta_s"] + [nm for nm in names if nm.startswith("iso_")]
+                   + [f"rot_bar{b}" for b in self.bars[::2]] + [f"rate_bar{b}" for b in self.bars[::2]])
+        if self.cfg.obs_mode == "state":
+            keep |= {nm for nm in names if nm.startswith(("q_", "qd_"))}
+        sel = [i for i, nm in enumerate(names) if nm in keep]
+        names = [names[i] for i in sel]
+        Ox = np.array(rows_x).T[:, sel]  # (ns, n_out)
+        Ou = np.array(rows_u).T[:, sel]  # (20, n_out)
         # input vector at the instant: [w (8), tau of the suspended bars (nb), f_lift (4)]
         Ou_red = np.vstack([Ou[:8], Ou[8:16][self.bars], Ou[16:20]])
         self.O = np.ascontiguousarray(np.vstack([Ox, Ou_red]))  # (ns + 8 + nb + 4, n_out)
@@ -408,6 +448,10 @@ class RideCore:
         self.n_meas = len(src)
         self.obs_scale = np.array(scale + [np.nan] * self.nl)  # damping entries: see ct_from_obs
         self.inv_scale = 1.0 / np.array(scale)
+        self.obs_src_l = self.obs_src.tolist()
+        self.inv_scale_l = self.inv_scale.tolist()
+        self.obs_hi32 = np.array([OBS_CLIP] * self.n_meas + [1.0] * self.nl, dtype=np.float32)
+        self.obs_lo32 = -self.obs_hi32
         self.n_obs = len(names)
 
     # ------------------------------------------------------------------ batch construction
@@ -428,7 +472,7 @@ class RideCore:
         if len(rr) == 1:
             rr = np.array([rr[0], rr[0]])
         return BatchState(W=st.W, U=st.U, wrow=st.wrow[rr], seed=[st.seed[r] for r in rr], n=len(rows),
-                          **{a: getattr(st, a)[rr] for a in self._ARRAYS})
+                          work=st.work, **{a: getattr(st, a)[rr] for a in self._ARRAYS})
 
     def scatter(self, st: BatchState, sub: BatchState, rows) -> None:
         n = len(rows)
@@ -482,7 +526,22 @@ class RideCore:
         R = sub.x.shape[0]
         act = np.tile(self.a_passive, (R, 1))
         out = None
-        for _ in range(cfg.preroll_steps):
+        n_pre = cfg.preroll_steps
+        if n_pre > 1 and self.pre is not None:
+            # all but the last pre-roll step: the linear passive model, PREROLL_BLOCK control steps
+            # per product; rows where a tire would lift off take the general path from the start
+            x0 = sub.x.copy()
+            lift = self._fast_preroll(sub, n_pre - 1)
+            if lift.any():
+                rows_l = np.nonzero(lift)[0]
+                slow = self.gather(sub, rows_l)
+                slow.x[:] = x0[rows_l if len(rows_l) > 1 else np.repeat(rows_l, 2)]
+                slow.k[:] = 0
+                for _ in range(n_pre - 1):
+                    self.advance(slow, act[:slow.x.shape[0]])
+                self.scatter(sub, slow, rows_l)
+            n_pre = 1
+        for _ in range(n_pre):
             out, _ = self.advance(sub, act)
         if out is None:
             out = self._outputs(sub.x, np.zeros((R, 8)), np.zeros((R, self.nb)), np.zeros((R, 4)), sub)
@@ -493,79 +552,214 @@ class RideCore:
         self.scatter(st, sub, rows)
         return out[:len(rows)]
 
+    def _build_preroll(self):
+        """Matrices that advance the passive vehicle (nominal Ct on every bar, exact ZOH) over B
+        control steps in one product: [x0, U_k .. U_k+B-1] -> [x_B | tire forces F_i at the start
+        of each internal step].  The pre-roll only has to reach a stationary state, so it may use
+        this integrator (exact for the passive linear model) instead of the damper scheme."""
+        self.pre = None
+        if self.fused is None or self.cfg.preroll_steps < 2:
+            return
+        g, S, ns = self.g, self.S, self.ns
+        dn = DiscreteRide.build(self.model, self.cfg.dt, self.model.ct_bar)
+        Phi, Gw, Ct, Dt = dn.Phi, dn.Gw, dn.tire_force_x, dn.tire_force_w
+        mats = {}
+        for B in sorted({1, PREROLL_BLOCK}):
+            n_int = g * B
+            P = [np.eye(ns)]
+            for _ in range(n_int):
+                P.append(Phi @ P[-1])
+            A = np.zeros((ns + 16 * S * B, ns + 4 * n_int))
+            A[:ns, :ns] = P[n_int].T
+            for i in range(n_int):
+                k, j = divmod(i, g)
+                rh = ns + 16 * S * k + 8 * j  # held input of internal step i
+                rn = ns + 16 * S * k + 8 * (S + j)  # start-of-step input of internal step i
+                A[rh:rh + 8, :ns] = (P[n_int - 1 - i] @ Gw).T
+                c = ns + 4 * i
+                A[:ns, c:c + 4] = (Ct @ P[i]).T
+                A[rn:rn + 8, c:c + 4] = Dt.T
+                for m in range(i + 1, n_int):
+                    A[rh:rh + 8, ns + 4 * m:ns + 4 * m + 4] = (Ct @ P[m - 1 - i] @ Gw).T
+            mats[B] = np.ascontiguousarray(A)
+        self.pre = mats
+        self.negF0_pre = {B: -np.tile(self.F0, g * B) for B in mats}
+
+    def _fast_preroll(self, sub: BatchState, n: int) -> np.ndarray:
+        """Advance sub by n passive control steps (linear model); True for rows where a tire would
+        have lifted off (their state is then not valid)."""
+        R = sub.x.shape[0]
+        ns, S = self.ns, self.S
+        U2 = sub.U.reshape(-1, 16 * S)
+        base = sub.wrow * self.n_control
+        x = sub.x
+        lift = np.zeros(R, dtype=bool)
+        k = 0
+        while k < n:
+            B = PREROLL_BLOCK if n - k >= PREROLL_BLOCK else 1
+            A = self.pre[B]
+            Z = np.empty((R, A.shape[0]))
+            Z[:, :ns] = x
+            idx = (base[:, None] + (k + np.arange(B))[None, :]).ravel()
+            Z[:, ns:] = U2[idx].reshape(R, -1)
+            Y = Z @ A
+            x = Y[:, :ns]
+            lift |= (Y[:, ns:] < self.negF0_pre[B]).any(axis=1)
+            k += B
+        sub.x = np.ascontiguousarray(x)
+        sub.k += n
+        return lift
+
     # ------------------------------------------------------------------ step
     def advance(self, st: BatchState, action: np.ndarray):
-        """One control step of every row of ``st``; returns (outputs (R, n_out), step arrays)."""
-        cfg = self.cfg
-        R = st.x.shape[0]
-        a = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
-        c_cmd = self._a2ct(a)
-        c_prev = st.c_app
-        c_phys = c_cmd + (c_prev - c_cmd) * self.lag_mean
-        c_end = c_cmd + (c_prev - c_cmd) * self.lag_end
-        dC = np.repeat(c_phys - self.ct_min, 2, axis=1)  # (R, nb) both bars of a link
-        ridx = st.wrow
-        if st.k.max() >= self.n_control:
+        """One control step of every row of ``st``; returns (outputs (R, n_out), step arrays).
+
+        Written for few numpy calls (a single environment steps two rows, so the cost of a call,
+        not its arithmetic, sets its speed); every row goes through the same operations, so a
+        vehicle's numbers do not depend on the other rows (see the module docstring)."""
+        a = np.maximum(action, -1.0, dtype=np.float64)
+        np.minimum(a, 1.0, out=a)
+        c_cmd = a - self.a_passive64
+        c_cmd *= self.a_slope
+        c_cmd += self.ct_nom
+        np.maximum(c_cmd, self.ct_min, out=c_cmd)  # never below Ct_min (rounding): dC >= 0, dissipative
+        if self.lag_end:  # first-order actuator: mean over the step and value at its end
+            dlt = st.c_app - c_cmd
+            c_phys = dlt * self.lag_mean
+            c_phys += c_cmd
+            dlt *= self.lag_end
+            dlt += c_cmd
+            c_end = dlt
+        else:
+            c_phys = c_end = c_cmd
+        c_bars = c_phys.repeat(2, axis=1)  # (R, nb): both bars of a link
+        dC = c_bars - self.ct_min_bars  # commanded damping above the shared matrices' Ct_min
+        single = st.n == 1  # one vehicle and its mirrored dummy row
+        if (int(st.k[0]) if single else st.k.max()) >= self.n_control:
+            cfg = self.cfg
             raise RuntimeError(
                 f"the episode ran past its terrain record (episode_s={cfg.episode_s} s = {cfg.episode_steps} "
                 f"control steps); pass max_episode_steps={cfg.episode_steps} to gym.make / gym.make_vec "
                 f"when changing episode_s or control_period, or call reset()")
-        WW = st.U[ridx, st.k]  # (R, 2S, 8): held, then start-of-step inputs of each internal step
-        Winv = np.linalg.inv(self.eye_nb - self.sub_list[0].G[None] * dC[:, None, :])
-        if self.fused is None:
-            x, out, power, lift = self._advance_steps(st.x, WW, dC, Winv)
+        R = dC.shape[0]
+        wk = self._work(st, R)
+        Z = wk["Z"]
+        ns = self.ns
+        Z[:, :ns] = st.x
+        # terrain inputs of this control step: held, then start-of-step values of each internal step
+        if single:
+            Z[:, ns:ns + 16 * self.S] = st.U[st.wrow[0], st.k[0]].reshape(-1)
         else:
-            x, out, power, lift = self._advance_fused(st.x, WW, dC, Winv)
-            if lift.any():  # a tire lifts off: those vehicles take the internal steps one by one
-                rows = np.nonzero(lift)[0]
-                rr = rows if len(rows) > 1 else np.repeat(rows, 2)  # >= 2 rows: same BLAS kernel
-                xs, outs, ps, ls = self._advance_steps(st.x[rr], WW[rr], dC[rr], Winv[rr])
-                n = len(rows)
-                x[rows], out[rows], power[rows], lift[rows] = xs[:n], outs[:n], ps[:n], ls[:n]
-        st.x = x
-        st.k = st.k + 1
-        st.ep = st.ep + 1
+            Z[:, ns:ns + 16 * self.S] = st.U[st.wrow, st.k].reshape(R, -1)
+        x, out, power, lift = self._physics(Z, dC, c_bars, wk)
+        np.copyto(st.x, x)
+        st.k += 1
+        st.ep += 1
         st.c_app = c_end
-        da = a - st.a_prev
+        a_prev = st.a_prev
         st.a_prev = a
-        if not np.isfinite(out).all():
+        if not math.isfinite(out.sum()):
             self._non_finite(out, st)
-        return out, dict(power=power, lift=lift, da=da)
+        return out, dict(power=power, lift=lift, a=a, a_prev=a_prev)  # action change: see _da
 
-    def _advance_fused(self, x0, WW, dC, Winv):
+    def _physics(self, Z, dC, c_bars, wk):
+        """The internal steps of one control period for the rows of Z = [x, inputs] (pure)."""
+        ns = self.ns
+        x0 = Z[:, :ns]
+        WW = Z[:, ns:ns + 16 * self.S].reshape(-1, 2 * self.S, 8)
+        Winv = self._implicit_inverse(dC, wk)  # (I - G dC)^-1 per vehicle: this control step's damper solve
+        if self.fused is None:
+            return self._advance_steps(x0, WW, dC, Winv)
+        x, out, power, lift = self._advance_fused(Z, dC, c_bars, Winv, wk)
+        if lift.any():  # a tire lifts off: those vehicles take the internal steps one by one
+            rows = np.nonzero(lift)[0]
+            rr = rows if len(rows) > 1 else np.repeat(rows, 2)  # >= 2 rows: same BLAS kernel
+            xs, outs, ps, ls = self._advance_steps(x0[rr], WW[rr], dC[rr], Winv[rr])
+            n = len(rows)
+            x[rows], out[rows], power[rows], lift[rows] = xs[:n], outs[:n], ps[:n], ls[:n]
+        return x, out, power, lift
+
+    def _work(self, st: BatchState, R: int) -> dict:
+        """Work arrays of a batch of R rows, kept with the batch state (a 1 MB temporary per step
+        costs more in page faults than its arithmetic)."""
+        wk = st.work.get(R)
+        if wk is None:
+            fz = self.fused
+            n_in = fz["n_in"] if fz is not None else self.ns + 16 * self.S
+            ncol = fz["A"].shape[1] if fz is not None else 1
+            nb = self.nb
+            no_lift = np.zeros(R, dtype=bool)
+            no_lift.flags.writeable = False
+            wk = dict(Z=np.zeros((R, n_in)), Y=np.zeros((R, ncol)), taus=np.zeros((R, self.g * nb)),
+                      no_lift=no_lift)
+            if R >= GJ_MIN_ROWS:
+                wk.update(M=np.zeros((nb, nb, R)), T=np.zeros((nb, nb, R)), W=np.zeros((R, nb, nb)))
+            st.work[R] = wk
+        return wk
+
+    def _implicit_inverse(self, dC: np.ndarray, wk: dict) -> np.ndarray:
+        """(I - G diag(dC))^-1 for every row of dC (R, nb); returns (R, nb, nb).
+
+        Up to GJ_MIN_ROWS rows: LAPACK (numpy.linalg.inv), one call per matrix.  For larger batches a
+        Gauss-Jordan sweep vectorised over the batch (about 3x faster at R = 1024), without
+        pivoting, which is safe here: I - G D = I + B D with B = -G symmetric positive
+        semi-definite and D >= 0 is similar to I + D^1/2 B D^1/2 >= I, so every pivot is >= 1 and
+        the condition number is at most 1 + max(dC) lambda_max(B) (about 11 with the default
+        range).  The two methods agree to rounding (1e-15 relative, test)."""
+        R = dC.shape[0]
+        nb = self.nb
+        if R < GJ_MIN_ROWS:
+            Aw = self.G_neg * dC[:, None, :]
+            Aw += self.eye_nb
+            return _inv(Aw)
+        M, tmp = wk["M"], wk["T"]  # (nb, nb, R): batch last
+        np.multiply(self.G_neg[:, :, None], np.ascontiguousarray(dC.T)[None], out=M)
+        M.reshape(nb * nb, R)[::nb + 1] += 1.0
+        for k in range(nb):
+            piv = 1.0 / M[k, k]
+            rowk = M[k] * piv
+            colk = M[:, k].copy()
+            np.multiply(colk[:, None, :], rowk[None, :, :], out=tmp)
+            M -= tmp
+            M[k] = rowk
+            colk *= -piv
+            M[:, k] = colk
+            M[k, k] = piv
+        np.copyto(wk["W"], M.transpose(2, 0, 1))
+        return wk["W"]
+
+    def _advance_fused(self, Z, dC, c_bars, Winv, wk):
         fz = self.fused
         g, ns, nb = self.g, self.ns, self.nb
-        R = x0.shape[0]
-        Z = np.empty((R, fz["n_in"]))
-        Z[:, :ns] = x0
-        Z[:, ns:] = WW.reshape(R, -1)
-        Y = Z @ fz["A"]
-        r0 = ns
-        f0 = ns + g * nb
-        taus = np.empty((R, g * nb))
-        Fs = np.empty((R, 4 * g))
-        pw = np.zeros((R, nb))
-        c_tot = dC + self.ct_min_bars
+        R = Z.shape[0]
+        Y = wk["Y"]
+        np.matmul(Z, fz["A"], out=Y)  # [x_g (ns) | r_j (g nb) | F_j (4 g) | out (n_out)]: tau-free parts
+        taus = wk["taus"]
+        Hc = fz["Hc"]
+        ss = None
         for j in range(g):
-            r = Y[:, r0 + nb * j:r0 + nb * (j + 1)]
-            F = Y[:, f0 + 4 * j:f0 + 4 * (j + 1)]
-            for i in range(j):
-                ti = taus[:, nb * i:nb * (i + 1)]
-                r = r + ti @ fz["H"][j][i]
-                F = F + ti @ fz["CU"][j][i]
-            Fs[:, 4 * j:4 * (j + 1)] = F
-            s_ = np.matmul(Winv, r[:, :, None])[:, :, 0]
+            r = Y[:, ns + nb * j:ns + nb * (j + 1)]
+            if j:
+                r = r + taus[:, :nb * j] @ Hc[j]
+            s_ = np.matmul(Winv, r[:, :, None])[:, :, 0]  # mean bar rates of internal step j
             np.multiply(dC, s_, out=taus[:, nb * j:nb * (j + 1)])
             s_ *= s_
-            pw += s_
-        Fs += self.F0_g
-        lift = (Fs < 0).any(axis=1)  # rows with a tire leaving the ground: redone step by step
-        pw *= c_tot
-        power = pw.sum(axis=1) * (1.0 / g)
-        E = taus @ fz["C"]
-        x = Y[:, :ns] + E[:, :ns]
-        out = Y[:, f0 + 4 * g:] + E[:, ns:]
-        return x, out, power, lift
+            if ss is None:
+                ss = s_
+            else:
+                ss += s_
+        # the damper torques' share (C is zero on the r_j columns, already used)
+        if R >= GJ_MIN_ROWS:  # accumulated by BLAS into Y (as Y^T += C^T taus^T, in place)
+            _dgemm(1.0, fz["C"].T, taus.T, beta=1.0, c=Y.T, overwrite_c=True)
+        else:
+            Y += taus @ fz["C"]
+        f0 = ns + g * nb
+        o0 = f0 + 4 * g
+        neg = Y[:, f0:o0] < self.negF0_g  # dynamic tire force below minus the static load
+        lift = neg.any(axis=1) if neg.any() else wk["no_lift"]  # those rows are redone
+        ss *= c_bars
+        power = ss.sum(axis=1) * (1.0 / g)
+        return Y[:, :ns], Y[:, o0:], power, lift
 
     def _advance_steps(self, x, WW, dC, Winv):
         R = x.shape[0]
@@ -641,7 +835,11 @@ class RideCore:
         aw *= aw  # squares of the weighted (5) and unweighted (5) signals
         st.acc_w += aw
         rot = out[:, self.i_rotc]
-        trav2 = np.einsum("ij,ij->i", rot, rot) * (1.0 / rot.shape[1])
+        rot *= rot
+        trav2 = rot[:, 0].copy()  # mean square over the links, summed in link order (see single_result)
+        for i in range(1, self.nl):
+            trav2 += rot[:, i]
+        trav2 *= self.inv_nl
         st.acc_travel += trav2
         st.acc_power += step_info["power"]
         wc = self.w_comfort  # elementwise (a matrix-vector product would round by batch size)
@@ -649,9 +847,66 @@ class RideCore:
         zero = self._zeros(out.shape[0])
         r_rot = aw[:, 3:5].sum(axis=1) * (-cfg.w_rot / cfg.a_ref ** 2) if cfg.w_rot else zero
         r_trav = trav2 * (-cfg.w_travel / SCALE_BAR_ROT ** 2) if cfg.w_travel else zero
-        r_rate = (step_info["da"] ** 2).mean(axis=1) * -cfg.w_rate if cfg.w_rate else zero
+        r_rate = (_da(step_info) ** 2).mean(axis=1) * -cfg.w_rate if cfg.w_rate else zero
         reward = comfort + r_rot + r_trav + r_rate if (cfg.w_rot or cfg.w_travel or cfg.w_rate) else comfort
         return reward, dict(reward_comfort=comfort, reward_rot=r_rot, reward_travel=r_trav, reward_rate=r_rate)
+
+    def single_result(self, o: list, st: BatchState, si: dict, acc: list):
+        """Observation, reward and info of a single vehicle (row 0) after :meth:`advance`.
+
+        The same arithmetic as :meth:`observe`, :meth:`reward_and_metrics` and :meth:`metrics`, in
+        the same order, on Python floats (``o = out[0].tolist()``): for one vehicle a numpy call
+        costs more than its arithmetic.  ``acc`` holds the episode sums [10 squares, travel,
+        power] and is updated in place.  A test checks equality with the batched path."""
+        cfg = self.cfg
+        aw = [o[i] * o[i] for i in self.i_wu]
+        for i in range(10):
+            acc[i] += aw[i]
+        rot = [o[i] for i in self.i_rotc]
+        trav2 = rot[0] * rot[0]
+        for v in rot[1:]:
+            trav2 += v * v
+        trav2 *= self.inv_nl
+        acc[10] += trav2
+        power = float(si["power"][0])
+        acc[11] += power
+        wc0, wc1, wc2 = self.w_comfort_f
+        comfort = aw[0] * wc0 + aw[1] * wc1 + aw[2] * wc2
+        if cfg.w_rot or cfg.w_travel or cfg.w_rate:
+            r_rot = (aw[3] + aw[4]) * (-cfg.w_rot / cfg.a_ref ** 2) if cfg.w_rot else 0.0
+            r_trav = trav2 * (-cfg.w_travel / SCALE_BAR_ROT ** 2) if cfg.w_travel else 0.0
+            if cfg.w_rate:
+                d = _da(si)[0].tolist()
+                sq = d[0] * d[0]
+                for v in d[1:]:
+                    sq += v * v
+                r_rate = sq / self.nl * -cfg.w_rate
+            else:
+                r_rate = 0.0
+            reward = comfort + r_rot + r_trav + r_rate
+        else:
+            r_rot = r_trav = r_rate = 0.0
+            reward = comfort
+        ep = int(st.ep[0])
+        n = ep if ep > 1 else 1
+        sq = math.sqrt
+        rms = [sq(v / n) for v in acc[:10]]
+        x, y = 1.4 * rms[0], 1.4 * rms[1]
+        av = sq(x * x + y * y + rms[2] * rms[2])
+        c_app = st.c_app[0]
+        obs = [o[i] * s for i, s in zip(self.obs_src_l, self.inv_scale_l)]
+        obs += [(c - m) * u - 1.0 for c, m, u in zip(c_app.tolist(), self.ct_min_l, self.unit_slope_l)]
+        obs = np.array(obs, dtype=np.float32)  # clipping after the (monotonic) cast: same as observe()
+        np.minimum(obs, self.obs_hi32, out=obs)
+        np.maximum(obs, self.obs_lo32, out=obs)
+        info = {"reward_comfort": comfort, "reward_rot": r_rot, "reward_travel": r_trav, "reward_rate": r_rate,
+                "rms_weighted": {"x": rms[0], "y": rms[1], "z": rms[2], "roll": rms[3], "pitch": rms[4]},
+                "rms_unweighted": {"x": rms[5], "y": rms[6], "z": rms[7], "roll": rms[8], "pitch": rms[9]},
+                "a_v": av, "A8": av * self.a8_factor, "damper_power": power, "mean_damper_power": acc[11] / n,
+                "travel_rms": sq(acc[10] / n), "lift_off": bool(si["lift"][0]),
+                "episode_time": ep * cfg.control_period, "bar_rot": np.array(rot), "ct_applied": c_app.copy(),
+                "seat_acc": np.array([o[i] for i in self.i_acc])}
+        return obs, reward, info
 
     def _zeros(self, R):
         z = np.zeros(R)
@@ -671,6 +926,11 @@ class RideCore:
             lift_off=np.zeros(R, dtype=bool) if step_info is None else step_info["lift"],
             bar_rot=out[:, self.i_rotc], ct_applied=st.c_app.copy(), seat_acc=out[:, self.i_acc],
             episode_time=st.ep * self.cfg.control_period)
+
+
+def _da(step_info: dict) -> np.ndarray:
+    """Change of the (clipped) action over the control step (the control-rate penalty's input)."""
+    return step_info["a"] - step_info["a_prev"]
 
 
 INFO_REWARD_KEYS = ("reward_comfort", "reward_rot", "reward_travel", "reward_rate")

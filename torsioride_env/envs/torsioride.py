@@ -145,6 +145,7 @@ class TorsioRideEnv(gym.Env):
         self._st = None
         self._rows2 = None
         self._last = None
+        self._acc = None
 
     # ------------------------------------------------------------------ public helpers
     @property
@@ -176,6 +177,7 @@ class TorsioRideEnv(gym.Env):
         if self._st is None:
             self._st = core.new_state(1)
         out = core.reset_rows(self._st, np.array([0]), [self.np_random], [seed])
+        self._acc = [0.0] * 12  # episode sums: 10 squared ISO signals, travel, damper power
         met = core.metrics(out, self._st)
         self._last = out[0]
         obs = core.observe(out[:1], self._st.c_app[:1])[0]
@@ -187,12 +189,10 @@ class TorsioRideEnv(gym.Env):
         core = self.core
         a = np.asarray(action, dtype=np.float32).reshape(1, core.nl)
         st = self._st
-        out, si = core.advance(st, np.vstack([a, a]))
-        reward, terms = core.reward_and_metrics(out, st, si)
-        met = core.metrics(out, st, si)
-        self._last = out[0]
-        obs = core.observe(out[:1], st.c_app[:1])[0]
-        return obs, float(reward[0]), False, False, info_row(info_arrays(core, terms, met), 0)
+        out, si = core.advance(st, np.concatenate((a, a)))  # two rows: see core's "Bit-exactness"
+        self._last = out[0].copy()  # (out is a view of the core's work array)
+        obs, reward, info = core.single_result(out[0].tolist(), st, si, self._acc)
+        return obs, reward, False, False, info
 
     def render(self):
         if self.render_mode is None:
