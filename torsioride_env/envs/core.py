@@ -292,6 +292,10 @@ class RideCore:
         self.w_comfort_f = self.w_comfort.tolist()
         self.a8_factor = float(iso2631.a8(1.0, EXPOSURE_HOURS))
         self.inv_nl = 1.0 / self.nl
+        self.a_passive_l = self.a_passive64.tolist()
+        self.a_slope_l = self.a_slope.tolist()
+        self.ct_nom_l = self.ct_nom.tolist()
+        self.ct_min_bars_l = self.ct_min_bars.tolist()
         self.ct_min_l = self.ct_min.tolist()
         self.unit_slope_l = self.unit_slope.tolist()
         self.G_neg = -self.sub_list[0].G
@@ -372,6 +376,11 @@ class RideCore:
         C[nb * (g - 1):, o0:] += Otau
         # Hc[j]: [tau_0 .. tau_{j-1}] -> r_j correction (one product per internal step)
         Hc = [None] + [np.ascontiguousarray(np.vstack(H[j])) for j in range(1, g)]
+        # a last input row for a constant 1 (a column of the work array that is never overwritten):
+        # the static tire loads, so that the F_j columns are the total vertical tire forces
+        bias = np.zeros((1, A.shape[1]))
+        bias[0, ns + g * nb:ns + g * nb + 4 * g] = np.tile(self.F0, g)
+        A = np.vstack([A, bias])
         self.fused = dict(A=np.ascontiguousarray(A), Hc=Hc, C=np.ascontiguousarray(C), n_in=n_in,
                           n_out=n_out)
 
@@ -409,8 +418,19 @@ class RideCore:
                    + [f"rot_bar{b}" for b in self.bars[::2]] + [f"rate_bar{b}" for b in self.bars[::2]])
         if self.cfg.obs_mode == "state":
             keep |= {nm for nm in names if nm.startswith(("q_", "qd_"))}
-        sel = [i for i, nm in enumerate(names) if nm in keep]
-        names = [names[i] for i in sel]
+        # column order: the observation's sources first (in observation order), then the ISO
+        # signals, then the rest, so that a single vehicle's result reads contiguous runs
+        rotc = [f"rot_bar{b}" for b in self.bars[::2]]
+        ratec = [f"rate_bar{b}" for b in self.bars[::2]]
+        iso = [f"iso_w_{a}" for a in SEAT_OUTPUTS] + [f"iso_u_{a}" for a in SEAT_OUTPUTS]
+        if self.cfg.obs_mode == "sensors":
+            first = ["acc_x", "acc_y", "acc_z", "qd_phi_s", "qd_theta_s"] + rotc + ratec + iso
+        else:
+            first = [f"q_{c}" for c in COORDS] + [f"qd_{c}" for c in COORDS] + iso
+        order = first + [nm for nm in names if nm in keep and nm not in first]
+        pos = {nm: i for i, nm in enumerate(names)}
+        sel = [pos[nm] for nm in order]
+        names = order
         Ox = np.array(rows_x).T[:, sel]  # (ns, n_out)
         Ou = np.array(rows_u).T[:, sel]  # (20, n_out)
         # input vector at the instant: [w (8), tau of the suspended bars (nb), f_lift (4)]
@@ -449,6 +469,9 @@ class RideCore:
         self.obs_scale = np.array(scale + [np.nan] * self.nl)  # damping entries: see ct_from_obs
         self.inv_scale = 1.0 / np.array(scale)
         self.obs_src_l = self.obs_src.tolist()
+        assert self.obs_src_l == list(range(self.n_meas))  # sources first (single_result relies on it)
+        self.i_iso0 = self.i_wu[0]
+        assert self.i_wu == list(range(self.i_iso0, self.i_iso0 + 10))
         self.inv_scale_l = self.inv_scale.tolist()
         self.obs_hi32 = np.array([OBS_CLIP] * self.n_meas + [1.0] * self.nl, dtype=np.float32)
         self.obs_lo32 = -self.obs_hi32
@@ -611,41 +634,68 @@ class RideCore:
         return lift
 
     # ------------------------------------------------------------------ step
-    def advance(self, st: BatchState, action: np.ndarray):
+    def advance(self, st: BatchState, action: np.ndarray, check: bool = True):
         """One control step of every row of ``st``; returns (outputs (R, n_out), step arrays).
 
         Written for few numpy calls (a single environment steps two rows, so the cost of a call,
         not its arithmetic, sets its speed); every row goes through the same operations, so a
         vehicle's numbers do not depend on the other rows (see the module docstring)."""
-        a = np.maximum(action, -1.0, dtype=np.float64)
-        np.minimum(a, 1.0, out=a)
-        c_cmd = a - self.a_passive64
-        c_cmd *= self.a_slope
-        c_cmd += self.ct_nom
-        np.maximum(c_cmd, self.ct_min, out=c_cmd)  # never below Ct_min (rounding): dC >= 0, dissipative
-        if self.lag_end:  # first-order actuator: mean over the step and value at its end
-            dlt = st.c_app - c_cmd
-            c_phys = dlt * self.lag_mean
-            c_phys += c_cmd
-            dlt *= self.lag_end
-            dlt += c_cmd
-            c_end = dlt
-        else:
-            c_phys = c_end = c_cmd
-        c_bars = c_phys.repeat(2, axis=1)  # (R, nb): both bars of a link
-        dC = c_bars - self.ct_min_bars  # commanded damping above the shared matrices' Ct_min
         single = st.n == 1  # one vehicle and its mirrored dummy row
-        if (int(st.k[0]) if single else st.k.max()) >= self.n_control:
-            cfg = self.cfg
-            raise RuntimeError(
-                f"the episode ran past its terrain record (episode_s={cfg.episode_s} s = {cfg.episode_steps} "
-                f"control steps); pass max_episode_steps={cfg.episode_steps} to gym.make / gym.make_vec "
-                f"when changing episode_s or control_period, or call reset()")
+        if single:  # the same arithmetic on Python floats (4 links: a numpy call costs more)
+            c_app = st.c_app[0].tolist()
+            al, lm, le = [], self.lag_mean, self.lag_end
+            cp, ce = [], []
+            for v, ap, sl, cn, cm, c0 in zip(action[0].tolist(), self.a_passive_l, self.a_slope_l,
+                                             self.ct_nom_l, self.ct_min_l, c_app):
+                v = float(v)
+                v = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
+                al.append(v)
+                c = (v - ap) * sl + cn
+                if c < cm:
+                    c = cm
+                if le:
+                    d = c0 - c
+                    cp.append(d * lm + c)
+                    ce.append(d * le + c)
+                else:
+                    cp.append(c)
+                    ce.append(c)
+            cb = [c for c in cp for _ in (0, 1)]
+            db = [c - m for c, m in zip(cb, self.ct_min_bars_l)]
+            row = cb + db + al + ce
+            arr = np.array((row, row))  # one array, four views: [c_bars | dC | a | c_end]
+            nb, nl = self.nb, self.nl
+            c_bars, dC = arr[:, :nb], arr[:, nb:2 * nb]
+            a, c_end = arr[:, 2 * nb:2 * nb + nl], arr[:, 2 * nb + nl:]
+            if int(st.k[0]) >= self.n_control:
+                self._overrun()
+        else:
+            a = np.maximum(action, -1.0, dtype=np.float64)
+            np.minimum(a, 1.0, out=a)
+            c_cmd = a - self.a_passive64
+            c_cmd *= self.a_slope
+            c_cmd += self.ct_nom
+            np.maximum(c_cmd, self.ct_min, out=c_cmd)  # never below Ct_min (rounding): dC >= 0, dissipative
+            if self.lag_end:  # first-order actuator: mean over the step and value at its end
+                dlt = st.c_app - c_cmd
+                c_phys = dlt * self.lag_mean
+                c_phys += c_cmd
+                dlt *= self.lag_end
+                dlt += c_cmd
+                c_end = dlt
+            else:
+                c_phys = c_end = c_cmd
+            c_bars = c_phys.repeat(2, axis=1)  # (R, nb): both bars of a link
+            dC = c_bars - self.ct_min_bars  # commanded damping above the shared matrices' Ct_min
+            if st.k.max() >= self.n_control:
+                self._overrun()
         R = dC.shape[0]
-        wk = self._work(st, R)
+        wk = self._work(st, -1 if single else R)
         Z = wk["Z"]
         ns = self.ns
-        Z[:, :ns] = st.x
+        if st.x.base is not Z:  # the state lives in the work array's first columns from now on
+            Z[:, :ns] = st.x
+            st.x = Z[:, :ns]
         # terrain inputs of this control step: held, then start-of-step values of each internal step
         if single:
             Z[:, ns:ns + 16 * self.S] = st.U[st.wrow[0], st.k[0]].reshape(-1)
@@ -658,9 +708,16 @@ class RideCore:
         st.c_app = c_end
         a_prev = st.a_prev
         st.a_prev = a
-        if not math.isfinite(out.sum()):
+        if check and not math.isfinite(out.sum()):  # (check=False: the caller checks)
             self._non_finite(out, st)
         return out, dict(power=power, lift=lift, a=a, a_prev=a_prev)  # action change: see _da
+
+    def _overrun(self):
+        cfg = self.cfg
+        raise RuntimeError(
+            f"the episode ran past its terrain record (episode_s={cfg.episode_s} s = {cfg.episode_steps} "
+            f"control steps); pass max_episode_steps={cfg.episode_steps} to gym.make / gym.make_vec "
+            f"when changing episode_s or control_period, or call reset()")
 
     def _physics(self, Z, dC, c_bars, wk):
         """The internal steps of one control period for the rows of Z = [x, inputs] (pure)."""
@@ -671,18 +728,25 @@ class RideCore:
         if self.fused is None:
             return self._advance_steps(x0, WW, dC, Winv)
         x, out, power, lift = self._advance_fused(Z, dC, c_bars, Winv, wk)
+        if lift is None:
+            return x, out, power, wk["no_lift"]
         if lift.any():  # a tire lifts off: those vehicles take the internal steps one by one
             rows = np.nonzero(lift)[0]
             rr = rows if len(rows) > 1 else np.repeat(rows, 2)  # >= 2 rows: same BLAS kernel
-            xs, outs, ps, ls = self._advance_steps(x0[rr], WW[rr], dC[rr], Winv[rr])
+            if Winv.shape[-1] == self.nb:  # (R, nb, nb) or one (1, nb, nb) matrix (broadcast)
+                Wr = Winv[rr] if Winv.shape[0] > 1 else Winv
+            else:  # batch last
+                Wr = np.ascontiguousarray(Winv[:, :, rr].transpose(2, 0, 1))
+            xs, outs, ps, ls = self._advance_steps(x0[rr], WW[rr], dC[rr], Wr)
             n = len(rows)
             x[rows], out[rows], power[rows], lift[rows] = xs[:n], outs[:n], ps[:n], ls[:n]
         return x, out, power, lift
 
-    def _work(self, st: BatchState, R: int) -> dict:
-        """Work arrays of a batch of R rows, kept with the batch state (a 1 MB temporary per step
-        costs more in page faults than its arithmetic)."""
-        wk = st.work.get(R)
+    def _work(self, st: BatchState, key: int) -> dict:
+        """Work arrays of a batch of ``key`` rows (-1: a single vehicle's two rows), kept with the
+        batch state (a 1 MB temporary per step costs more in page faults than its arithmetic)."""
+        wk = st.work.get(key)
+        R = 2 if key == -1 else key
         if wk is None:
             fz = self.fused
             n_in = fz["n_in"] if fz is not None else self.ns + 16 * self.S
@@ -690,11 +754,13 @@ class RideCore:
             nb = self.nb
             no_lift = np.zeros(R, dtype=bool)
             no_lift.flags.writeable = False
-            wk = dict(Z=np.zeros((R, n_in)), Y=np.zeros((R, ncol)), taus=np.zeros((R, self.g * nb)),
-                      no_lift=no_lift)
+            Z = np.zeros((R, n_in + 1))
+            Z[:, n_in] = 1.0  # the constant input of the fused product (static tire loads)
+            wk = dict(Z=Z, Y=np.zeros((R, ncol)), taus=np.zeros((R, self.g * nb)), no_lift=no_lift)
             if R >= GJ_MIN_ROWS:
-                wk.update(M=np.zeros((nb, nb, R)), T=np.zeros((nb, nb, R)), W=np.zeros((R, nb, nb)))
-            st.work[R] = wk
+                wk.update(M=np.zeros((nb, nb, R)), T=np.zeros((nb, nb, R)))
+            wk["single"] = key == -1
+            st.work[key] = wk
         return wk
 
     def _implicit_inverse(self, dC: np.ndarray, wk: dict) -> np.ndarray:
@@ -709,9 +775,9 @@ class RideCore:
         R = dC.shape[0]
         nb = self.nb
         if R < GJ_MIN_ROWS:
-            Aw = self.G_neg * dC[:, None, :]
+            Aw = self.G_neg * (dC[:1, None, :] if wk.get("single") else dC[:, None, :])
             Aw += self.eye_nb
-            return _inv(Aw)
+            return _inv(Aw)  # (1, nb, nb) for a single vehicle: broadcast over its two rows
         M, tmp = wk["M"], wk["T"]  # (nb, nb, R): batch last
         np.multiply(self.G_neg[:, :, None], np.ascontiguousarray(dC.T)[None], out=M)
         M.reshape(nb * nb, R)[::nb + 1] += 1.0
@@ -725,8 +791,7 @@ class RideCore:
             colk *= -piv
             M[:, k] = colk
             M[k, k] = piv
-        np.copyto(wk["W"], M.transpose(2, 0, 1))
-        return wk["W"]
+        return M  # batch last (nb, nb, R): see _solve
 
     def _advance_fused(self, Z, dC, c_bars, Winv, wk):
         fz = self.fused
@@ -741,7 +806,7 @@ class RideCore:
             r = Y[:, ns + nb * j:ns + nb * (j + 1)]
             if j:
                 r = r + taus[:, :nb * j] @ Hc[j]
-            s_ = np.matmul(Winv, r[:, :, None])[:, :, 0]  # mean bar rates of internal step j
+            s_ = _solve(Winv, r)  # mean bar rates of internal step j
             np.multiply(dC, s_, out=taus[:, nb * j:nb * (j + 1)])
             s_ *= s_
             if ss is None:
@@ -755,13 +820,19 @@ class RideCore:
             Y += taus @ fz["C"]
         f0 = ns + g * nb
         o0 = f0 + 4 * g
-        neg = Y[:, f0:o0] < self.negF0_g  # dynamic tire force below minus the static load
-        lift = neg.any(axis=1) if neg.any() else wk["no_lift"]  # those rows are redone
-        ss *= c_bars
-        power = ss.sum(axis=1) * (1.0 / g)
+        Fv = Y[:, f0:o0]  # total vertical tire forces at the start of each internal step
+        lift = (Fv < 0.0).any(axis=1) if Fv.min() < 0.0 else None  # rows with lift-off are redone
+        # mean dissipated power: sum over bars of Ct s^2, averaged over the internal steps
+        if R < GJ_MIN_ROWS:
+            power = np.matmul(ss[:, None, :], c_bars[:, :, None])[:, 0, 0]
+        else:  # (no stacked BLAS calls in large batches: see _solve)
+            power = np.einsum("ij,ij->i", ss, c_bars)
+        power *= 1.0 / g
         return Y[:, :ns], Y[:, o0:], power, lift
 
     def _advance_steps(self, x, WW, dC, Winv):
+        if Winv.shape[-1] != self.nb:  # batch-last inverse (large batches)
+            Winv = np.ascontiguousarray(Winv.transpose(2, 0, 1))
         R = x.shape[0]
         S = self.S
         ns = self.ns
@@ -859,7 +930,8 @@ class RideCore:
         costs more than its arithmetic.  ``acc`` holds the episode sums [10 squares, travel,
         power] and is updated in place.  A test checks equality with the batched path."""
         cfg = self.cfg
-        aw = [o[i] * o[i] for i in self.i_wu]
+        i0 = self.i_iso0
+        aw = [v * v for v in o[i0:i0 + 10]]
         for i in range(10):
             acc[i] += aw[i]
         rot = [o[i] for i in self.i_rotc]
@@ -894,7 +966,7 @@ class RideCore:
         x, y = 1.4 * rms[0], 1.4 * rms[1]
         av = sq(x * x + y * y + rms[2] * rms[2])
         c_app = st.c_app[0]
-        obs = [o[i] * s for i, s in zip(self.obs_src_l, self.inv_scale_l)]
+        obs = [v * s for v, s in zip(o, self.inv_scale_l)]  # the sources are out[:n_meas]
         obs += [(c - m) * u - 1.0 for c, m, u in zip(c_app.tolist(), self.ct_min_l, self.unit_slope_l)]
         obs = np.array(obs, dtype=np.float32)  # clipping after the (monotonic) cast: same as observe()
         np.minimum(obs, self.obs_hi32, out=obs)
@@ -926,6 +998,15 @@ class RideCore:
             lift_off=np.zeros(R, dtype=bool) if step_info is None else step_info["lift"],
             bar_rot=out[:, self.i_rotc], ct_applied=st.c_app.copy(), seat_acc=out[:, self.i_acc],
             episode_time=st.ep * self.cfg.control_period)
+
+
+def _solve(Winv: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """s = Winv r for every row of r (R, nb).  Winv is (R, nb, nb) or (1, nb, nb) (small batches:
+    numpy's stacked matmul, one BLAS call per matrix) or (nb, nb, R) (large batches: one
+    vectorised loop, so a multi-threaded BLAS is not dispatched a thousand 8 x 8 products)."""
+    if Winv.shape[-1] == r.shape[1] and Winv.shape[0] <= r.shape[0]:
+        return np.matmul(Winv, r[:, :, None])[:, :, 0]
+    return np.einsum("ijr,rj->ri", Winv, r)
 
 
 def _da(step_info: dict) -> np.ndarray:

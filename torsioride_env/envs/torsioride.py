@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import gymnasium as gym
 
@@ -189,9 +191,12 @@ class TorsioRideEnv(gym.Env):
         core = self.core
         a = np.asarray(action, dtype=np.float32).reshape(1, core.nl)
         st = self._st
-        out, si = core.advance(st, np.concatenate((a, a)))  # two rows: see core's "Bit-exactness"
+        out, si = core.advance(st, a, check=False)  # steps two rows: see core's "Bit-exactness"
+        o = out[0].tolist()
+        if not math.isfinite(sum(o)):
+            core._non_finite(out, st)
         self._last = out[0].copy()  # (out is a view of the core's work array)
-        obs, reward, info = core.single_result(out[0].tolist(), st, si, self._acc)
+        obs, reward, info = core.single_result(o, st, si, self._acc)
         return obs, reward, False, False, info
 
     def render(self):
