@@ -183,6 +183,103 @@ def test_vector_matches_single(N):
     assert n_auto >= 2 * N
 
 
+def test_single_matches_vector_all_info():
+    """Every info entry, with the optional reward terms and the actuator lag on (the single
+    environment computes them on Python floats, the vector environment in numpy)."""
+    kw = dict(axle="both", episode_s=0.3, preroll_s=0.1, w_rot=0.3, w_travel=0.2, w_rate=0.1,
+              actuator_lag=0.02, obs_mode="state")
+    venv = TorsioRideVectorEnv(num_envs=3, **kw)
+    envs = [gym.make("TorsioRide-v0", max_episode_steps=30, **kw) for _ in range(3)]
+    venv.reset(seed=4)
+    for i, e in enumerate(envs):
+        e.reset(seed=4 + i)
+    rng = np.random.default_rng(1)
+    for _ in range(25):
+        acts = rng.uniform(-1.2, 1.2, (3, 4)).astype(np.float32)  # also outside the bounds (clipped)
+        vo, vr, _, _, vi = venv.step(acts)
+        for i, e in enumerate(envs):
+            o, r, _, _, info = e.step(acts[i])
+            np.testing.assert_array_equal(vo[i], o)
+            assert vr[i] == r
+            for k, v in info.items():
+                if isinstance(v, dict):
+                    for a, x in v.items():
+                        assert vi[k][a][i] == x, (k, a)
+                else:
+                    np.testing.assert_array_equal(vi[k][i], v, err_msg=k)
+
+
+def test_large_batch_matches_single_to_rounding():
+    """From GJ_MIN_ROWS rows the batch inverts the damper matrices by a vectorised sweep (and BLAS
+    picks other kernels): same trajectories as single environments to rounding, lift-off included."""
+    from torsioride_env.envs import core as C
+
+    N = C.GJ_MIN_ROWS + 6
+    kw = dict(axle="front", episode_s=0.4, preroll_s=0.1, roughness=25.0, speed_kmh=12.0)
+    venv = gym.make_vec("TorsioRide-v0", num_envs=N, vectorization_mode="vector_entry_point",
+                        max_episode_steps=40, **kw)
+    venv.reset(seed=100)
+    check = (0, 1, N // 2, N - 1)
+    envs = {i: gym.make("TorsioRide-v0", max_episode_steps=40, **kw) for i in check}
+    for i, e in envs.items():
+        e.reset(seed=100 + i)
+    rng = np.random.default_rng(2)
+    n_lift = 0
+    for _ in range(35):
+        acts = rng.uniform(-1, 1, (N, 2)).astype(np.float32)
+        vo, vr, _, _, vi = venv.step(acts)
+        n_lift += int(np.sum(vi["lift_off"]))
+        for i, e in envs.items():
+            o, r, _, _, info = e.step(acts[i])
+            np.testing.assert_allclose(vo[i], o, rtol=1e-5, atol=1e-6)
+            assert abs(vr[i] - r) <= 1e-9 * max(1.0, abs(r))
+            assert abs(vi["rms_weighted"]["y"][i] - info["rms_weighted"]["y"]) <= 1e-9 * info["rms_weighted"]["y"]
+    assert n_lift > 0  # the step-by-step lift-off path ran inside the large batch
+
+
+def test_batched_inverse_matches_lapack():
+    from torsioride_env.envs import core as C
+
+    env = TorsioRideEnv(axle="both")
+    core = env.core
+    R = C.GJ_MIN_ROWS + 30
+    rng = np.random.default_rng(0)
+    dC = np.repeat(rng.uniform(0, 1, (R, core.nl)) * (core.ct_max - core.ct_min), 2, axis=1)
+    dC[:5] = 0.0  # Ct_min on every bar
+    dC[5:9] = np.repeat(core.ct_max - core.ct_min, 2)  # Ct_max on every bar
+    st = core.new_state(R)
+    M = core._implicit_inverse(dC, core._work(st, R))  # batch last
+    ref = np.linalg.inv(np.eye(core.nb) - core.sub_list[0].G[None] * dC[:, None, :])
+    assert np.max(np.abs(M.transpose(2, 0, 1) - ref)) < 1e-13 * np.max(np.abs(ref))
+
+
+def test_fast_preroll():
+    """The pre-roll integrates the passive linear model exactly, 10 control steps per product; it
+    ends near the state the damper scheme reaches (two integrators of the same model), and rows
+    where a tire would lift off are redone by the general (lift-off) path."""
+    env = TorsioRideEnv(axle="rear", preroll_s=3.0)
+    env.reset(seed=8)
+    x_fast = env._st.x[0].copy()
+    core = env.core
+    pre, core.pre = core.pre, None
+    try:
+        env.reset(seed=8)
+        x_ref = env._st.x[0].copy()
+    finally:
+        core.pre = pre
+    assert np.max(np.abs(x_fast - x_ref)) < 0.01 * np.max(np.abs(x_ref))
+    rough = TorsioRideEnv(axle="rear", preroll_s=3.0, roughness=60.0, speed_kmh=20.0)
+    calls = []
+    adv = rough.core.advance
+    rough.core.advance = lambda *a, **k: calls.append(1) or adv(*a, **k)
+    try:
+        obs, _ = rough.reset(seed=3)
+    finally:
+        del rough.core.advance
+    assert np.all(np.isfinite(obs))
+    assert len(calls) > 1  # lift-off in the pre-roll: the general path took those steps
+
+
 def test_vector_reset_mask_and_sync_equivalence():
     kw = dict(axle="front", episode_s=0.3, preroll_s=0.1)
     venv = TorsioRideVectorEnv(num_envs=3, **kw)

@@ -134,6 +134,25 @@ def test_analog_ss_matches_frequency_response(name):
     assert np.all(np.real(np.linalg.eigvals(A)) < 0)
 
 
+@pytest.mark.parametrize("name", ("Wk", "Wd", "We", "Wc", "Wj"))
+def test_band_tap_is_the_band_filter(name):
+    """The band-limiting stage of the cascade (read by C_band) is the "band" filter exactly, and the
+    full output is still the weighting: the simulator reads both signals from the same states."""
+    A, B, C, D, Cb = iso.analog_ss_band_tap(name)
+    n = A.shape[0]
+    f = np.logspace(-2, 3, 201)
+    X = np.array([np.linalg.solve(2j * np.pi * fi * np.eye(n) - A, B)[:, 0] for fi in f])
+    hb = X @ Cb[0]
+    hw = X @ C[0] + D[0, 0]
+    assert np.max(np.abs(hb / iso.frequency_response("band", f) - 1)) < 1e-9
+    assert np.max(np.abs(hw / iso.frequency_response(name, f) - 1)) < 1e-9
+
+
+def test_band_tap_refuses_other_band_limits():
+    with pytest.raises(ValueError, match="band-limiting"):
+        iso.analog_ss_band_tap("Wf")  # 0.08-0.63 Hz band
+
+
 @pytest.mark.parametrize("name", iso.WEIGHTINGS)
 def test_zpk_tf_consistent(name):
     f = np.logspace(-2, 2.5, 50)
