@@ -210,7 +210,7 @@ def test_single_matches_vector_all_info():
 
 
 def test_large_batch_matches_single_to_rounding():
-    """From GJ_MIN_ROWS rows the batch inverts the damper matrices by a vectorised sweep (and BLAS
+    """From GJ_MIN_ROWS rows the batch solves the damper equations by a vectorised LU (and BLAS
     picks other kernels): same trajectories as single environments to rounding, lift-off included."""
     from torsioride_env.envs import core as C
 
@@ -237,7 +237,7 @@ def test_large_batch_matches_single_to_rounding():
     assert n_lift > 0  # the step-by-step lift-off path ran inside the large batch
 
 
-def test_batched_inverse_matches_lapack():
+def test_batched_lu_matches_lapack():
     from torsioride_env.envs import core as C
 
     env = TorsioRideEnv(axle="both")
@@ -248,9 +248,13 @@ def test_batched_inverse_matches_lapack():
     dC[:5] = 0.0  # Ct_min on every bar
     dC[5:9] = np.repeat(core.ct_max - core.ct_min, 2)  # Ct_max on every bar
     st = core.new_state(R)
-    M = core._implicit_inverse(dC, core._work(st, R))  # batch last
-    ref = np.linalg.inv(np.eye(core.nb) - core.sub_list[0].G[None] * dC[:, None, :])
-    assert np.max(np.abs(M.transpose(2, 0, 1) - ref)) < 1e-13 * np.max(np.abs(ref))
+    lu = core._implicit_inverse(dC, core._work(st, R))
+    assert isinstance(lu, C._BatchLU)
+    r = rng.normal(size=(R, core.nb))
+    W = np.linalg.inv(np.eye(core.nb) - core.sub_list[0].G[None] * dC[:, None, :])
+    ref = np.einsum("rij,rj->ri", W, r)
+    assert np.max(np.abs(C._solve(lu, r) - ref)) < 1e-13 * np.max(np.abs(ref))
+    np.testing.assert_allclose(lu.inverse_rows([3, 7]), W[[3, 7]], rtol=0, atol=1e-13 * np.abs(W).max())
 
 
 def test_fast_preroll():

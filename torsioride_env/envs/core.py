@@ -49,7 +49,7 @@ except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
 
 AXLES = ("front", "rear", "both")
 OBS_MODES = ("sensors", "state")
-#: batches from this many rows invert the implicit damper matrices by a vectorised sweep
+#: batches from this many rows factor the implicit damper matrices by an LU vectorised over the batch
 GJ_MIN_ROWS = 64
 #: control steps per product of the passive pre-roll
 PREROLL_BLOCK = 10
@@ -733,10 +733,10 @@ class RideCore:
         if lift.any():  # a tire lifts off: those vehicles take the internal steps one by one
             rows = np.nonzero(lift)[0]
             rr = rows if len(rows) > 1 else np.repeat(rows, 2)  # >= 2 rows: same BLAS kernel
-            if Winv.shape[-1] == self.nb:  # (R, nb, nb) or one (1, nb, nb) matrix (broadcast)
+            if isinstance(Winv, _BatchLU):
+                Wr = Winv.inverse_rows(rr)
+            else:  # (R, nb, nb) or one (1, nb, nb) matrix (broadcast)
                 Wr = Winv[rr] if Winv.shape[0] > 1 else Winv
-            else:  # batch last
-                Wr = np.ascontiguousarray(Winv[:, :, rr].transpose(2, 0, 1))
             xs, outs, ps, ls = self._advance_steps(x0[rr], WW[rr], dC[rr], Wr)
             n = len(rows)
             x[rows], out[rows], power[rows], lift[rows] = xs[:n], outs[:n], ps[:n], ls[:n]
@@ -763,35 +763,35 @@ class RideCore:
             st.work[key] = wk
         return wk
 
-    def _implicit_inverse(self, dC: np.ndarray, wk: dict) -> np.ndarray:
-        """(I - G diag(dC))^-1 for every row of dC (R, nb); returns (R, nb, nb).
+    def _implicit_inverse(self, dC: np.ndarray, wk: dict):
+        """The implicit damper solve of this control step, s = (I - G diag(dC))^-1 r, for every row
+        of dC (R, nb): an array of inverses (R, nb, nb) (or one (1, nb, nb) for a single vehicle),
+        or for large batches a :class:`_BatchLU`.  Use it through :func:`_solve`.
 
-        Up to GJ_MIN_ROWS rows: LAPACK (numpy.linalg.inv), one call per matrix.  For larger batches a
-        Gauss-Jordan sweep vectorised over the batch (about 3x faster at R = 1024), without
-        pivoting, which is safe here: I - G D = I + B D with B = -G symmetric positive
-        semi-definite and D >= 0 is similar to I + D^1/2 B D^1/2 >= I, so every pivot is >= 1 and
-        the condition number is at most 1 + max(dC) lambda_max(B) (about 11 with the default
-        range).  The two methods agree to rounding (1e-15 relative, test)."""
+        Up to GJ_MIN_ROWS rows: LAPACK (numpy.linalg.inv), one call per matrix.  For larger
+        batches an LU factorisation vectorised over the batch (two solves per control step cost
+        about half of the inverses), without pivoting, which is safe here: I - G D = I + B D with
+        B = -G symmetric positive semi-definite and D >= 0 has leading principal minors
+        det(I + B_k D_k) >= 1, so every pivot is positive, and it is similar to I + D^1/2 B D^1/2 >= I
+        (condition number at most 1 + max(dC) lambda_max(B), about 11 with the default range).
+        The two methods agree to rounding (1e-15 relative, test)."""
         R = dC.shape[0]
-        nb = self.nb
         if R < GJ_MIN_ROWS:
             Aw = self.G_neg * (dC[:1, None, :] if wk.get("single") else dC[:, None, :])
             Aw += self.eye_nb
             return _inv(Aw)  # (1, nb, nb) for a single vehicle: broadcast over its two rows
-        M, tmp = wk["M"], wk["T"]  # (nb, nb, R): batch last
-        np.multiply(self.G_neg[:, :, None], np.ascontiguousarray(dC.T)[None], out=M)
-        M.reshape(nb * nb, R)[::nb + 1] += 1.0
-        for k in range(nb):
-            piv = 1.0 / M[k, k]
-            rowk = M[k] * piv
-            colk = M[:, k].copy()
-            np.multiply(colk[:, None, :], rowk[None, :, :], out=tmp)
-            M -= tmp
-            M[k] = rowk
-            colk *= -piv
-            M[:, k] = colk
-            M[k, k] = piv
-        return M  # batch last (nb, nb, R): see _solve
+        nb = self.nb
+        A, tmp = wk["M"], wk["T"]  # (nb, nb, R): batch last
+        np.multiply(self.G_neg[:, :, None], np.ascontiguousarray(dC.T)[None], out=A)
+        A.reshape(nb * nb, R)[::nb + 1] += 1.0
+        for k in range(nb - 1):
+            m = nb - k - 1
+            lk = A[k + 1:, k] / A[k, k]  # multipliers (m, R)
+            t = tmp[:m, :m]
+            np.multiply(lk[:, None, :], A[k, k + 1:][None, :, :], out=t)
+            A[k + 1:, k + 1:] -= t
+            A[k + 1:, k] = lk
+        return _BatchLU(A, 1.0 / A.reshape(nb * nb, R)[::nb + 1], self.G_neg, dC)
 
     def _advance_fused(self, Z, dC, c_bars, Winv, wk):
         fz = self.fused
@@ -831,8 +831,6 @@ class RideCore:
         return Y[:, :ns], Y[:, o0:], power, lift
 
     def _advance_steps(self, x, WW, dC, Winv):
-        if Winv.shape[-1] != self.nb:  # batch-last inverse (large batches)
-            Winv = np.ascontiguousarray(Winv.transpose(2, 0, 1))
         R = x.shape[0]
         S = self.S
         ns = self.ns
@@ -859,7 +857,7 @@ class RideCore:
                 lift |= neg.any(axis=1)
             else:
                 fl = None
-            s_ = np.matmul(Winv, r[:, :, None])[:, :, 0]
+            s_ = _solve(Winv, r)
             tau = dC * s_
             y += tau @ sb.GtT
             power += self.hfrac[j] * (c_tot * s_ * s_).sum(axis=1)
@@ -1000,13 +998,40 @@ class RideCore:
             episode_time=st.ep * self.cfg.control_period)
 
 
-def _solve(Winv: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """s = Winv r for every row of r (R, nb).  Winv is (R, nb, nb) or (1, nb, nb) (small batches:
-    numpy's stacked matmul, one BLAS call per matrix) or (nb, nb, R) (large batches: one
-    vectorised loop, so a multi-threaded BLAS is not dispatched a thousand 8 x 8 products)."""
-    if Winv.shape[-1] == r.shape[1] and Winv.shape[0] <= r.shape[0]:
-        return np.matmul(Winv, r[:, :, None])[:, :, 0]
-    return np.einsum("ijr,rj->ri", Winv, r)
+class _BatchLU:
+    """LU factors (unit lower L below the diagonal, U on and above it) of I - G diag(dC) for a
+    large batch, batch last (nb, nb, R), from RideCore._implicit_inverse."""
+
+    __slots__ = ("A", "ipiv", "G_neg", "dC")
+
+    def __init__(self, A, ipiv, G_neg, dC):
+        self.A, self.ipiv, self.G_neg, self.dC = A, ipiv, G_neg, dC
+
+    def solve(self, r: np.ndarray) -> np.ndarray:
+        A, ipiv = self.A, self.ipiv
+        nb = A.shape[0]
+        x = np.ascontiguousarray(r.T)  # (nb, R)
+        for k in range(nb - 1):  # forward: L y = r
+            x[k + 1:] -= A[k + 1:, k] * x[k]
+        for k in range(nb - 1, -1, -1):  # backward: U s = y
+            x[k] *= ipiv[k]
+            if k:
+                x[:k] -= A[:k, k] * x[k]
+        return x.T
+
+    def inverse_rows(self, rows) -> np.ndarray:
+        """(len(rows), nb, nb) inverses for a few rows (LAPACK), e.g. those redone step by step."""
+        dC = self.dC[rows]
+        return _inv(np.eye(self.A.shape[0]) + self.G_neg[None] * dC[:, None, :])
+
+
+def _solve(Winv, r: np.ndarray) -> np.ndarray:
+    """s = Winv r for every row of r (R, nb): Winv from RideCore._implicit_inverse, an array
+    (R, nb, nb) or (1, nb, nb) (numpy's stacked matmul, one BLAS call per matrix: small batches
+    only, so that a multi-threaded BLAS is not dispatched a thousand 8 x 8 products) or a _BatchLU."""
+    if isinstance(Winv, _BatchLU):
+        return Winv.solve(r)
+    return np.matmul(Winv, r[:, :, None])[:, :, 0]
 
 
 def _da(step_info: dict) -> np.ndarray:
