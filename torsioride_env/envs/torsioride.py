@@ -97,7 +97,8 @@ class TorsioRideEnv(gym.Env):
     the tire elevations, filter states zero) at the start of a fresh terrain record drawn from
     ``self.np_random``, then a pre-roll of ``preroll_s`` (default 5 s) at the
     passive damping, which removes the start-up transient; the episode (and its metrics) starts
-    after the pre-roll.
+    after the pre-roll.  The pre-roll integrates the passive linear model exactly (its last
+    control step, and any vehicle whose tire would leave the ground, take the ordinary step).
 
     ## Episode End
     ``terminated`` is always False (no failure event is modelled).  The episode is truncated by the
