@@ -47,6 +47,15 @@ state observation holds velocities, not accelerations).
 
 All five need ``obs_mode="state"`` (the sensor set measures the link rates and the chassis
 angular rates, but not the vertical velocity of the chassis at each link nor the axle motion).
+
+* ``clipped_lqr`` (clipped-optimal control, Tseng & Hedrick 1994): an LQR designed on the
+  linear model with the suspended bars' torques as active inputs, state cost the instantaneous
+  ISO-weighted comfort 1.96 a_wx^2 + 1.96 a_wy^2 + a_wz^2 (the env's reward) and effort weight
+  ``rho``; per link the damper is set to the least-squares damping of the requested total bar
+  torques T = Ct_nom w - K x over its two bars, Ct = clip(T.w / w.w, Ct_min, Ct_max) (a
+  non-dissipative request gives Ct_min).  It feeds back the model positions and velocities of
+  the "state" observation only (not the ISO filter states, which the observation does not
+  hold).  ``rho`` per set-up: :data:`CLIPPED_LQR_RHO`.
 """
 
 from __future__ import annotations
@@ -58,7 +67,11 @@ from torsioride_env.params import load_params
 
 from .best_constant import best_constant_ct
 
-CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed")
+CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed", "clipped_lqr")
+#: LQR effort weight of ``clipped_lqr`` (1/(N m)^2 per bar torque), by suspended axle(s): the best
+#: of 1e-9 .. 1e-7 (half decades) on terrain seeds 20000-20002, which no evaluation uses
+#: (``python benchmarks/semi_active_bound.py --clipped --clipped-mech --seed0 20000 --episodes 3``)
+CLIPPED_LQR_RHO = {"front": 3e-8, "rear": 3e-8, "both": 1e-9}
 BUILTIN = ("passive", "best_constant") + CLASSIC
 
 
@@ -222,7 +235,7 @@ class SemiActiveLaw(Controller):
     obs_mode = "state"
 
     def __init__(self, env, law: str):
-        if law not in CLASSIC:
+        if law not in CLASSIC or law == "clipped_lqr":
             raise ValueError(f"unknown law {law!r}; one of {CLASSIC}")
         u = env_config(env)
         self.name = law
@@ -289,6 +302,61 @@ class SemiActiveLaw(Controller):
         return np.clip(ct_to_action(ct, lo, hi), -1.0, 1.0)
 
 
+class ClippedLQR(Controller):
+    """Clipped-optimal semi-active law from an LQR on the model (see module docstring)."""
+
+    obs_mode = "state"
+    name = "clipped_lqr"
+
+    def __init__(self, env, rho: float | None = None):
+        from scipy.linalg import solve_continuous_are
+
+        from torsioride_env.simulate import ContinuousRide
+
+        u = env_config(env)
+        mode = _attr(u, "obs_mode")
+        if mode is not None and mode != "state":
+            raise ValueError(f"controller 'clipped_lqr' needs obs_mode='state', the environment has {mode!r}")
+        axle = _attr(u, "axle")
+        self.model = m = rm.assemble(load_params(_attr(u, "load")), axle)
+        self.rho = float(CLIPPED_LQR_RHO[axle] if rho is None else rho)
+        if not self.rho > 0:
+            raise ValueError(f"rho must be > 0, got {rho!r}")
+        cr = ContinuousRide.build(m)  # nominal (passive) Ct inside the matrices
+        bars = np.array([2 * i + s for i in m.suspended_links for s in (0, 1)])
+        Cw = cr.filter_out[:3]  # ISO-weighted seat x, y, z (functions of the state)
+        Q = Cw.T @ np.diag([1.96, 1.96, 1.0]) @ Cw
+        Bu = cr.B[:, 8 + bars]  # extra bar torques (the damper torque of a bar is +Ct x its rate)
+        P = solve_continuous_are(cr.A, Bu, Q, self.rho * np.eye(len(bars)))
+        K = (Bu.T @ P) / self.rho
+        n = m.n
+        self.K = K[:, :2 * n]  # on [q, qd]: the observation holds no ISO filter states
+        self.Jt = m.Jt[bars]  # (nb, n): bar rates from qd
+        self.ct_nom = m.ct_bar[bars]
+        names = list(u.obs_names)
+        scale = np.asarray(u.obs_scale, float)
+        kept = reduced_coords(m)
+        self.q_idx = np.array([_state_index(names, c, "q") for c in kept])
+        self.qd_idx = np.array([_state_index(names, c, "qd") for c in kept])
+        self.q_scale, self.qd_scale = scale[self.q_idx], scale[self.qd_idx]
+        self.lo, self.hi = ct_bounds(env)
+
+    def describe(self):
+        return {"name": self.name, "obs_mode": "state", "rho": self.rho}
+
+    def __call__(self, obs):
+        obs = np.asarray(obs, dtype=float)
+        q = obs[..., self.q_idx] * self.q_scale
+        qd = obs[..., self.qd_idx] * self.qd_scale
+        w = qd @ self.Jt.T  # bar rates (..., nb)
+        T = self.ct_nom * w - np.concatenate([q, qd], axis=-1) @ self.K.T  # requested bar torques
+        sh = w.shape[:-1] + (-1, 2)
+        num = (T * w).reshape(sh).sum(-1)
+        den = (w * w).reshape(sh).sum(-1) + 1e-30
+        ct = np.clip(num / den, self.lo, self.hi)
+        return np.clip(ct_to_action(ct, self.lo, self.hi), -1.0, 1.0)
+
+
 def reduced_coords(model: rm.RideModel) -> list[str]:
     """Names of the reduced coordinates (columns of ``model.T``): the first full coordinate
     whose row of T is the unit vector of that column."""
@@ -307,6 +375,8 @@ def make_controller(name: str, env) -> Controller:
         return passive(env)
     if name == "best_constant":
         return best_constant(env)
+    if name == "clipped_lqr":
+        return ClippedLQR(env)
     if name in CLASSIC:
         return SemiActiveLaw(env, name)
     raise ValueError(f"unknown controller {name!r}; choose from {', '.join(BUILTIN)} (or --policy)")

@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 AXLES = ("front", "rear", "both")
-CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed")
+CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed", "clipped_lqr")
 
 
 def run(script, *args, timeout=300):
@@ -170,6 +170,30 @@ def test_controllers_interface_batch():
     env = gym.make("TorsioRide-v0", axle="rear", obs_mode="sensors")
     with pytest.raises(ValueError, match="state"):
         make_controller("skyhook", env)
+
+
+def test_clipped_lqr_limits():
+    """With a prohibitive effort weight the LQR requests no extra torque, so the clipped law sets the
+    nominal damping (the passive action) whatever the state; with the tuned weight it does not."""
+    import gymnasium as gym
+
+    import torsioride_env  # noqa: F401
+    from agents.controllers import ClippedLQR, passive
+
+    env = gym.make("TorsioRide-v0", axle="both", obs_mode="state", episode_s=1.0, max_episode_steps=100)
+    obs, _ = env.reset(seed=3)
+    lazy, tuned = ClippedLQR(env, rho=1e6), ClippedLQR(env)
+    assert np.max(np.abs(lazy.K)) < 1e-6 * np.max(np.abs(tuned.K))
+    a_pass = passive(env).action
+    diff = 0.0
+    for _ in range(40):
+        np.testing.assert_allclose(lazy(obs), a_pass, atol=1e-5)
+        a = tuned(obs)
+        diff = max(diff, float(np.max(np.abs(a - a_pass))))
+        obs, *_ = env.step(a)
+    assert diff > 0.1
+    with pytest.raises(ValueError, match="state"):
+        ClippedLQR(gym.make("TorsioRide-v0", axle="both"))
 
 
 def test_vec_adapter_same_step_autoreset():

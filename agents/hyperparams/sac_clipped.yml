@@ -1,0 +1,29 @@
+# rl-baselines3-zoo style: top-level key = environment id.  Used by `python train.py --algo sac`
+# (the default).  Keys other than SB3 constructor arguments: n_timesteps (default budget),
+# n_envs (vehicles stepped together in the native vector env), frame_stack, normalize (VecNormalize
+# kwargs), env_kwargs (extra TorsioRide-v0 kwargs), eval_freq (env steps between
+# EvalCallback evaluations, all vehicles counted), n_eval_episodes (validation terrains).
+# Budget: measured on 2 cores, see docs/agents.md (steps/s) -> n_timesteps fits in 30 min.
+TorsioRide-v0:
+  n_timesteps: !!float 3e5
+  policy: 'MlpPolicy'
+  n_envs: 8
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
+  env_kwargs: "{'obs_mode': 'state'}"
+  learning_rate: !!float 3e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 10000
+  gamma: 0.98
+  tau: 0.01
+  train_freq: 1
+  gradient_steps: 2
+  ent_coef: 'auto'
+  use_sde: False
+  policy_kwargs: "dict(net_arch=[256, 256], log_std_init=-2)"
+  frame_stack: 1  # >1: stack the last k (normalised) observations (VecFrameStack)
+  # residual policy learning over the clipped-optimal LQR law (the best classic law with both
+  # axles suspended): agent output 0 = the law itself, +-1 = x/ 10**0.5 its damping (agents.sb3)
+  action_param: residual:clipped_lqr
+  eval_freq: 40000
+  n_eval_episodes: 4
