@@ -19,8 +19,8 @@ import json
 import sys
 from pathlib import Path
 
-AXLES = ("front", "rear", "both")
-LOADS = ("unloaded", "loaded")
+from torsioride_env.envs.core import AXLES  # the environment's own lists
+from torsioride_env.params import LOADS
 #: environment settings that change what an action or an observation means: a policy is run with its own
 POLICY_ENV_KEYS = ("ct_range", "control_period", "dt", "actuator_lag")
 
@@ -92,8 +92,6 @@ def main(argv=None) -> int:
 
 
 def evaluate(args, names) -> int:
-    import numpy as np
-
     from agents.controllers import controller_obs_mode, make_controller
     from agents.evaluation import (add_changes, eval_seeds, format_table, make_vec_env, run_episodes,
                                    summarise)
@@ -173,7 +171,6 @@ def plot_psd(seat: dict, dt: float, path: str, config: dict) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
     from scipy.signal import welch
 
     axes = ("x", "y", "z", "roll", "pitch")

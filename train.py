@@ -23,8 +23,8 @@ import sys
 import time
 from pathlib import Path
 
-AXLES = ("front", "rear", "both")
-LOADS = ("unloaded", "loaded")
+from torsioride_env.envs.core import AXLES  # the environment's own lists
+from torsioride_env.params import LOADS
 
 
 def fail(msg: str, code: int = 2) -> int:

@@ -302,6 +302,23 @@ class SemiActiveLaw(Controller):
         return np.clip(ct_to_action(ct, lo, hi), -1.0, 1.0)
 
 
+def comfort_q(cr) -> np.ndarray:
+    """State weight of the env's reward on a ContinuousRide state: 1.96 a_wx^2 + 1.96 a_wy^2 + a_wz^2
+    with the ISO-weighted seat signals ``cr.filter_out[:3]`` (functions of the state)."""
+    Cw = cr.filter_out[:3]
+    return Cw.T @ np.diag([1.96, 1.96, 1.0]) @ Cw
+
+
+def comfort_lqr_gain(cr, bars, rho: float) -> np.ndarray:
+    """LQR gain K (len(bars) x ns), u = -K x, for extra torques on ``bars`` of the ContinuousRide
+    ``cr`` (the damper torque of a bar is +Ct x its rate), cost comfort_q + rho |u|^2."""
+    from scipy.linalg import solve_continuous_are
+
+    Bu = cr.B[:, 8 + np.asarray(bars)]
+    P = solve_continuous_are(cr.A, Bu, comfort_q(cr), rho * np.eye(len(bars)))
+    return (Bu.T @ P) / rho
+
+
 class ClippedLQR(Controller):
     """Clipped-optimal semi-active law from an LQR on the model (see module docstring)."""
 
@@ -309,8 +326,6 @@ class ClippedLQR(Controller):
     name = "clipped_lqr"
 
     def __init__(self, env, rho: float | None = None):
-        from scipy.linalg import solve_continuous_are
-
         from torsioride_env.simulate import ContinuousRide
 
         u = env_config(env)
@@ -324,11 +339,7 @@ class ClippedLQR(Controller):
             raise ValueError(f"rho must be > 0, got {rho!r}")
         cr = ContinuousRide.build(m)  # nominal (passive) Ct inside the matrices
         bars = np.array([2 * i + s for i in m.suspended_links for s in (0, 1)])
-        Cw = cr.filter_out[:3]  # ISO-weighted seat x, y, z (functions of the state)
-        Q = Cw.T @ np.diag([1.96, 1.96, 1.0]) @ Cw
-        Bu = cr.B[:, 8 + bars]  # extra bar torques (the damper torque of a bar is +Ct x its rate)
-        P = solve_continuous_are(cr.A, Bu, Q, self.rho * np.eye(len(bars)))
-        K = (Bu.T @ P) / self.rho
+        K = comfort_lqr_gain(cr, bars, self.rho)
         n = m.n
         self.K = K[:, :2 * n]  # on [q, qd]: the observation holds no ISO filter states
         self.Jt = m.Jt[bars]  # (nb, n): bar rates from qd

@@ -82,6 +82,8 @@ from torsioride_env.model import assemble
 from torsioride_env.params import load_params
 from torsioride_env.simulate import ContinuousRide
 
+from agents.controllers import comfort_lqr_gain, comfort_q
+
 AXES = ("x", "y", "z", "roll", "pitch")
 KW = np.array([1.96, 1.96, 1.0])  # a_v^2 weights of x, y, z
 
@@ -142,11 +144,7 @@ class Plant:
         self._ol = None
 
     def lqr(self, rho):
-        Q = self.Cw.T @ np.diag(KW) @ self.Cw
-        R = rho * np.eye(self.na)
-        P = solve_continuous_are(self.A, self.Ba, Q, R)
-        K = np.linalg.solve(R, self.Ba.T @ P)
-        return K
+        return comfort_lqr_gain(self.cr, self.bars, rho)  # the clipped_lqr controller's design
 
     # ---------------------------------------------------------------- coloured-input (terrain-aware) LQR
     def shaping(self):
@@ -188,7 +186,7 @@ class Plant:
         Aa = np.block([[self.A, self.Bw @ sh["Czw"]], [np.zeros((nw, ns)), sh["Aw"]]])
         Ba = np.vstack([self.Ba, np.zeros((nw, self.na))])
         Q = np.zeros((ns + nw, ns + nw))
-        Q[:ns, :ns] = self.Cw.T @ np.diag(KW) @ self.Cw
+        Q[:ns, :ns] = comfort_q(self.cr)
         R = rho * np.eye(self.na)
         P = solve_continuous_are(Aa, Ba, Q, R)
         K = np.linalg.solve(R, Ba.T @ P)

@@ -285,8 +285,6 @@ class RideCore:
         self.n_record = (cfg.preroll_steps + cfg.episode_steps) * g + 1
         self.n_control = cfg.preroll_steps + cfg.episode_steps
         self.ct_min_bars = np.repeat(self.ct_min, 2)
-        self.F0_g = np.tile(self.F0, g)
-        self.negF0_g = -self.F0_g
         self.eye_nb = np.eye(self.nb)
         # python-float copies for single_result
         self.w_comfort_f = self.w_comfort.tolist()
@@ -386,7 +384,7 @@ class RideCore:
 
     # ------------------------------------------------------------------ outputs
     def _build_outputs(self):
-        m, d, ns, nb = self.model, self.d, self.ns, self.nb
+        m, d, ns = self.model, self.d, self.ns
         c = d.cont
         n = m.n
         rows_x, rows_u, names = [], [], []  # output = x @ Ox + [w, tau_all8, fl] @ Ou
@@ -439,7 +437,6 @@ class RideCore:
         self.out_index = {nm: i for i, nm in enumerate(names)}
         oi = self.out_index
         self.i_acc = [oi[f"acc_{a}"] for a in SEAT_OUTPUTS]
-        self.i_w = [oi[f"iso_w_{a}"] for a in SEAT_OUTPUTS]
         self.i_wu = [oi[f"iso_w_{a}"] for a in SEAT_OUTPUTS] + [oi[f"iso_u_{a}"] for a in SEAT_OUTPUTS]
         self.i_rotc = [oi[f"rot_bar{b}"] for b in self.bars[::2]]  # chassis-side bar of each link
         self.i_ratec = [oi[f"rate_bar{b}"] for b in self.bars[::2]]
@@ -468,8 +465,7 @@ class RideCore:
         self.n_meas = len(src)
         self.obs_scale = np.array(scale + [np.nan] * self.nl)  # damping entries: see ct_from_obs
         self.inv_scale = 1.0 / np.array(scale)
-        self.obs_src_l = self.obs_src.tolist()
-        assert self.obs_src_l == list(range(self.n_meas))  # sources first (single_result relies on it)
+        assert self.obs_src.tolist() == list(range(self.n_meas))  # sources first (single_result relies on it)
         self.i_iso0 = self.i_wu[0]
         assert self.i_wu == list(range(self.i_iso0, self.i_iso0 + 10))
         self.inv_scale_l = self.inv_scale.tolist()
@@ -509,18 +505,19 @@ class RideCore:
                 getattr(st, a)[st.n:] = getattr(st, a)[:1]
 
     def _a2ct(self, a: np.ndarray) -> np.ndarray:
-        """action_to_ct for an already clipped float64 action."""
-        ct = (a - self.a_passive64) * self.a_slope
+        """Commanded Ct of an already clipped float64 action (the step's map; single_result's
+        Python-float loop in ``advance`` does the same arithmetic).  Never below Ct_min, so that
+        dC >= 0 (dissipative); a in [-1, 1] cannot exceed Ct_max beyond rounding."""
+        ct = a - self.a_passive64
+        ct *= self.a_slope
         ct += self.ct_nom
-        np.minimum(ct, self.ct_max, out=ct)
         np.maximum(ct, self.ct_min, out=ct)
         return ct
 
     def action_to_ct(self, a: np.ndarray) -> np.ndarray:
         """(rows, nl) action in [-1, 1] -> commanded Ct (N m s/rad), exact at the passive action."""
-        a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
-        ct = self.ct_nom + (a - self.a_passive.astype(np.float64)) * self.a_slope
-        return np.clip(ct, self.ct_min, self.ct_max)
+        ct = self._a2ct(np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0))
+        return np.minimum(ct, self.ct_max, out=ct)
 
     def ct_to_unit(self, ct: np.ndarray) -> np.ndarray:
         return np.clip(2.0 * (ct - self.ct_min) / (self.ct_max - self.ct_min) - 1.0, -1.0, 1.0)
@@ -672,10 +669,7 @@ class RideCore:
         else:
             a = np.maximum(action, -1.0, dtype=np.float64)
             np.minimum(a, 1.0, out=a)
-            c_cmd = a - self.a_passive64
-            c_cmd *= self.a_slope
-            c_cmd += self.ct_nom
-            np.maximum(c_cmd, self.ct_min, out=c_cmd)  # never below Ct_min (rounding): dC >= 0, dissipative
+            c_cmd = self._a2ct(a)
             if self.lag_end:  # first-order actuator: mean over the step and value at its end
                 dlt = st.c_app - c_cmd
                 c_phys = dlt * self.lag_mean
@@ -1039,4 +1033,3 @@ def _da(step_info: dict) -> np.ndarray:
     return step_info["a"] - step_info["a_prev"]
 
 
-INFO_REWARD_KEYS = ("reward_comfort", "reward_rot", "reward_travel", "reward_rate")

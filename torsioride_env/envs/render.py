@@ -15,7 +15,7 @@ def render_frame(env) -> np.ndarray:
     from matplotlib.figure import Figure
 
     core = env.core
-    out = env._last
+    out = np.asarray(env._last)  # the last step's outputs (core.out_index order)
     oi = core.out_index
     p = core.params
     q = {c: out[oi[f"q_{c}"]] for c in ("z_s", "phi_s", "theta_s", "z_uf", "phi_uf", "z_ur", "phi_ur")}
@@ -40,7 +40,6 @@ def render_frame(env) -> np.ndarray:
     ax2.plot(ys, zc + ph * ys, lw=6, color="tab:blue")
     pu = _EXAG * q["phi_uf"]
     ax2.plot(ys * 0.9, 0.4 + _EXAG * q["z_uf"] + pu * ys * 0.9, lw=3, color="k")
-    lines = [f"{n}: {core.ct_from_unit_str(i) if False else ''}" for n, i in ()]
     txt = "\n".join(f"Ct link{i + 1}: {c:8.0f} N m s/rad" for i, c in zip(core.links, env._st.c_app[0]))
     acc = out[core.i_acc]
     txt += f"\nseat acc x,y,z: {acc[0]:+.2f} {acc[1]:+.2f} {acc[2]:+.2f} m/s2"

@@ -7,8 +7,7 @@ import math
 import numpy as np
 import gymnasium as gym
 
-from .core import (OBS_CLIP, SCALE_ACC, SCALE_ANG, SCALE_BAR_ROT, SCALE_POS, SCALE_RATE,
-                   SCALE_ROT_ACC, SCALE_VEL, RideConfig)
+from .core import RideConfig
 from ._common import get_core, info_arrays, info_row, make_spaces
 
 
@@ -182,7 +181,7 @@ class TorsioRideEnv(gym.Env):
         out = core.reset_rows(self._st, np.array([0]), [self.np_random], [seed])
         self._acc = [0.0] * 12  # episode sums: 10 squared ISO signals, travel, damper power
         met = core.metrics(out, self._st)
-        self._last = out[0]
+        self._last = out[0].tolist()
         obs = core.observe(out[:1], self._st.c_app[:1])[0]
         return obs, info_row(info_arrays(core, None, met), 0)
 
@@ -196,7 +195,7 @@ class TorsioRideEnv(gym.Env):
         o = out[0].tolist()
         if not math.isfinite(sum(o)):
             core._non_finite(out, st)
-        self._last = out[0].copy()  # (out is a view of the core's work array)
+        self._last = o  # outputs of this step, for render()
         obs, reward, info = core.single_result(o, st, si, self._acc)
         return obs, reward, False, False, info
 
