@@ -238,10 +238,11 @@ def test_large_batch_matches_single_to_rounding():
 
 
 def test_batched_lu_matches_lapack():
+    """The numpy path for large batches (used when the compiled kernel is not built)."""
     from torsioride_env.envs import core as C
 
     env = TorsioRideEnv(axle="both")
-    core = env.core
+    core = C.RideCore(env.config, kernel=False)
     R = C.GJ_MIN_ROWS + 30
     rng = np.random.default_rng(0)
     dC = np.repeat(rng.uniform(0, 1, (R, core.nl)) * (core.ct_max - core.ct_min), 2, axis=1)
@@ -255,6 +256,83 @@ def test_batched_lu_matches_lapack():
     ref = np.einsum("rij,rj->ri", W, r)
     assert np.max(np.abs(C._solve(lu, r) - ref)) < 1e-13 * np.max(np.abs(ref))
     np.testing.assert_allclose(lu.inverse_rows([3, 7]), W[[3, 7]], rtol=0, atol=1e-13 * np.abs(W).max())
+
+
+def _need_kernel():
+    import os
+    from torsioride_env.envs import core as C
+
+    if not C.HAVE_KERNEL:
+        if os.environ.get("TORSIORIDE_REQUIRE_KERNEL"):
+            pytest.fail("the compiled damper kernel is not built (TORSIORIDE_REQUIRE_KERNEL is set)")
+        pytest.skip("the compiled damper kernel is not built (no C compiler at install)")
+    return C
+
+
+@pytest.mark.parametrize("axle,dt", [("both", 0.005), ("front", 0.005), ("both", 0.0025), ("rear", 0.01)])
+def test_damper_kernel_matches_lapack(axle, dt):
+    """The compiled per-vehicle damper solve against LAPACK inverses and the step recursion
+    written out in numpy: torques and dissipated power to rounding, for nb = 4 / 8 and g = 1, 2, 4,
+    odd row counts (the last block of rows is padded), extreme damping and strided inputs."""
+    C = _need_kernel()
+    core = C.RideCore(C.RideConfig(axle=axle, dt=dt), kernel=True)
+    g, nb = core.g, core.nb
+    fz = core.fused
+    rng = np.random.default_rng(1)
+    for R in (2, 5, 70):
+        dC = np.repeat(rng.uniform(0, 1, (R, core.nl)) * (core.ct_max - core.ct_min), 2, axis=1)
+        dC[0] = 0.0
+        dC[-1] = np.repeat(core.ct_max - core.ct_min, 2)
+        cb = dC + core.ct_min_bars
+        big = rng.normal(size=(R, g * nb + 7))
+        r = big[:, 3:3 + g * nb]  # a strided view, as the step passes it
+        taus, power = np.full((R, g * nb), np.nan), np.full(R, np.nan)
+        C._damper.solve(r, fz["Hs"], core.G_neg, dC, cb, taus, power, g)
+        W = np.linalg.inv(np.eye(nb) + core.G_neg[None] * dC[:, None, :])
+        t_ref = np.zeros((R, g * nb))
+        p_ref = np.zeros(R)
+        for j in range(g):
+            rj = r[:, nb * j:nb * (j + 1)].copy()
+            if j:
+                rj += t_ref[:, :nb * j] @ fz["Hc"][j]
+            s = np.einsum("rij,rj->ri", W, rj)
+            t_ref[:, nb * j:nb * (j + 1)] = dC * s
+            p_ref += (cb * s * s).sum(axis=1) / g
+        np.testing.assert_allclose(taus, t_ref, rtol=0, atol=1e-12 * np.abs(t_ref).max())
+        np.testing.assert_allclose(power, p_ref, rtol=1e-12)
+    with pytest.raises(TypeError):
+        C._damper.solve(r.astype(np.float32), fz["Hs"], core.G_neg, dC, cb, taus, power, g)
+    with pytest.raises(ValueError):
+        C._damper.solve(r[:-1], fz["Hs"], core.G_neg, dC, cb, taus, power, g)
+    with pytest.raises((TypeError, BufferError, ValueError)):
+        C._damper.solve(r, fz["Hs"], core.G_neg, dC, cb, taus, power[::2][:R], g)
+
+
+@pytest.mark.parametrize("N", (1, 70))
+def test_kernel_env_matches_numpy_path(N):
+    """The whole environment, compiled kernel vs the numpy implementation of the same scheme
+    (LAPACK inverses for a single vehicle, the vectorised LU for 70): same trajectories to
+    rounding, with tire lift-off."""
+    C = _need_kernel()
+    kw = dict(axle="both", episode_s=0.4, preroll_s=0.1, roughness=25.0, speed_kmh=12.0)
+    envs = {}
+    for kern in (True, False):
+        e = TorsioRideVectorEnv(num_envs=N, **kw)
+        e.core = C.RideCore(e.config, kernel=kern)
+        e.reset(seed=7)
+        envs[kern] = e
+    rng = np.random.default_rng(3)
+    n_lift = 0
+    for _ in range(35):
+        acts = rng.uniform(-1, 1, (N, 4)).astype(np.float32)
+        ok, rk, _, _, ik = envs[True].step(acts)
+        on, rn, _, _, inn = envs[False].step(acts)
+        n_lift += int(np.sum(ik["lift_off"]))
+        np.testing.assert_allclose(ok, on, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(rk, rn, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(ik["mean_damper_power"], inn["mean_damper_power"], rtol=1e-9)
+        np.testing.assert_allclose(ik["rms_weighted"]["y"], inn["rms_weighted"]["y"], rtol=1e-9)
+    assert n_lift > 0
 
 
 def test_fast_preroll():

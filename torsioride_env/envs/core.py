@@ -47,6 +47,13 @@ try:  # the gufunc behind numpy.linalg.inv, without its per-call checks (the mat
 except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
     _inv = np.linalg.inv
 
+try:  # the optional compiled damper kernel (setup.py; C source: _damper.c)
+    from . import _damper
+except ImportError:  # pragma: no cover - installed without a C compiler
+    _damper = None
+#: True when the compiled damper kernel is built; RideCore(kernel=...) chooses per core
+HAVE_KERNEL = _damper is not None
+
 AXLES = ("front", "rear", "both")
 OBS_MODES = ("sensors", "state")
 #: batches from this many rows factor the implicit damper matrices by an LU vectorised over the batch
@@ -188,7 +195,8 @@ class BatchState:
 
     x: np.ndarray
     W: np.ndarray  # terrain samples (rows, T, 8)
-    U: np.ndarray  # per control step: held and start-of-step inputs of its internal steps (rows, K, 2S, 8)
+    U: np.ndarray  # per control step: held and start-of-step inputs of its internal steps (K, rows, 2S 8),
+    # time-major, so that a step of a batch reads one contiguous block
     k: np.ndarray  # control steps since the start of the record (pre-roll included)
     ep: np.ndarray  # control steps since the episode start
     c_app: np.ndarray  # applied damping per link (N m s/rad), lag state
@@ -198,15 +206,22 @@ class BatchState:
     acc_power: np.ndarray
     seed: list = field(default_factory=list)
     wrow: np.ndarray | None = None  # terrain row of each state row
+    wid: bool = False  # wrow is 0, 1, .. rows - 1
     n: int = 0  # real rows (a single vehicle carries one mirrored dummy row)
     work: dict = field(default_factory=dict)  # work arrays by row count (RideCore._work)
 
 
 class RideCore:
-    """Shared matrices and the batched step of one configuration."""
+    """Shared matrices and the batched step of one configuration.
 
-    def __init__(self, cfg: RideConfig):
+    ``kernel``: do the per-vehicle implicit damper solve with the compiled kernel
+    (:mod:`._damper`; default: when it is built) or with numpy (same arithmetic, to rounding)."""
+
+    def __init__(self, cfg: RideConfig, kernel: bool | None = None):
         self.cfg = cfg
+        if kernel and not HAVE_KERNEL:
+            raise RuntimeError("the compiled damper kernel is not built (pip install -e . with a C compiler)")
+        self.kernel = HAVE_KERNEL if kernel is None else bool(kernel)
         p = load_params(cfg.load)
         self.params = p
         self.model = m = assemble(p, cfg.axle)
@@ -379,7 +394,8 @@ class RideCore:
         bias = np.zeros((1, A.shape[1]))
         bias[0, ns + g * nb:ns + g * nb + 4 * g] = np.tile(self.F0, g)
         A = np.vstack([A, bias])
-        self.fused = dict(A=np.ascontiguousarray(A), Hc=Hc, C=np.ascontiguousarray(C), n_in=n_in,
+        Hs = np.ascontiguousarray(np.vstack(Hc[1:]) if g > 1 else np.zeros((0, nb)))  # for the kernel
+        self.fused = dict(A=np.ascontiguousarray(A), Hc=Hc, Hs=Hs, C=np.ascontiguousarray(C), n_in=n_in,
                           n_out=n_out)
 
     # ------------------------------------------------------------------ outputs
@@ -478,11 +494,11 @@ class RideCore:
         R = max(rows, 2)
         return BatchState(
             x=np.zeros((R, self.ns)), W=np.zeros((R, self.n_record, 8)),
-            U=np.zeros((R, self.n_control, 2 * self.S, 8)), k=np.zeros(R, dtype=np.int64),
+            U=np.zeros((self.n_control, R, 16 * self.S)), k=np.zeros(R, dtype=np.int64),
             ep=np.zeros(R, dtype=np.int64), c_app=np.tile(self.ct_nom, (R, 1)),
             a_prev=np.tile(self.a_passive.astype(np.float64), (R, 1)), acc_w=np.zeros((R, 10)),
             acc_travel=np.zeros(R), acc_power=np.zeros(R), seed=[None] * R,
-            wrow=np.arange(R) if rows > 1 else np.zeros(R, dtype=np.int64), n=rows)
+            wrow=np.arange(R) if rows > 1 else np.zeros(R, dtype=np.int64), wid=rows > 1, n=rows)
 
     _ARRAYS = ("x", "k", "ep", "c_app", "a_prev", "acc_w", "acc_travel", "acc_power")
 
@@ -490,7 +506,7 @@ class RideCore:
         rr = np.asarray(rows)
         if len(rr) == 1:
             rr = np.array([rr[0], rr[0]])
-        return BatchState(W=st.W, U=st.U, wrow=st.wrow[rr], seed=[st.seed[r] for r in rr], n=len(rows),
+        return BatchState(W=st.W, U=st.U, wrow=st.wrow[rr], seed=[st.seed[r] for r in rr], n=len(rows), wid=False,
                           work=st.work, **{a: getattr(st, a)[rr] for a in self._ARRAYS})
 
     def scatter(self, st: BatchState, sub: BatchState, rows) -> None:
@@ -535,7 +551,7 @@ class RideCore:
             st.seed[r] = sd
             # inputs of every internal step of every control step, computed once per episode
             win = np.lib.stride_tricks.sliding_window_view(st.W[r], self.g + 1, axis=0)[::self.g]  # (K, 8, g+1)
-            st.U[r] = np.matmul(self.L[None], np.swapaxes(win, 1, 2))
+            st.U[:, r] = np.matmul(self.L[None], np.swapaxes(win, 1, 2)).reshape(len(win), -1)
         for r in rows:  # static equilibrium on the terrain under the vehicle
             st.x[r] = quasi_static_state(self.d, st.W[r, 0])
         st.k[rows] = 0
@@ -610,8 +626,8 @@ class RideCore:
         have lifted off (their state is then not valid)."""
         R = sub.x.shape[0]
         ns, S = self.ns, self.S
-        U2 = sub.U.reshape(-1, 16 * S)
-        base = sub.wrow * self.n_control
+        assert (sub.k == sub.k[0]).all()  # (a fresh batch: every row at the same step)
+        k0 = int(sub.k[0])
         x = sub.x
         lift = np.zeros(R, dtype=bool)
         k = 0
@@ -620,8 +636,7 @@ class RideCore:
             A = self.pre[B]
             Z = np.empty((R, A.shape[0]))
             Z[:, :ns] = x
-            idx = (base[:, None] + (k + np.arange(B))[None, :]).ravel()
-            Z[:, ns:] = U2[idx].reshape(R, -1)
+            Z[:, ns:] = sub.U[k0 + k:k0 + k + B][:, sub.wrow].transpose(1, 0, 2).reshape(R, -1)
             Y = Z @ A
             x = Y[:, :ns]
             lift |= (Y[:, ns:] < self.negF0_pre[B]).any(axis=1)
@@ -692,9 +707,13 @@ class RideCore:
             st.x = Z[:, :ns]
         # terrain inputs of this control step: held, then start-of-step values of each internal step
         if single:
-            Z[:, ns:ns + 16 * self.S] = st.U[st.wrow[0], st.k[0]].reshape(-1)
+            Z[:, ns:ns + 16 * self.S] = st.U[st.k[0], st.wrow[0]]
         else:
-            Z[:, ns:ns + 16 * self.S] = st.U[st.wrow, st.k].reshape(R, -1)
+            k0 = st.k[0]
+            if st.wid and (st.k == k0).all():  # the usual case: one contiguous block
+                Z[:, ns:ns + 16 * self.S] = st.U[k0]
+            else:
+                Z[:, ns:ns + 16 * self.S] = st.U[st.k, st.wrow]
         x, out, power, lift = self._physics(Z, dC, c_bars, wk)
         np.copyto(st.x, x)
         st.k += 1
@@ -718,16 +737,19 @@ class RideCore:
         ns = self.ns
         x0 = Z[:, :ns]
         WW = Z[:, ns:ns + 16 * self.S].reshape(-1, 2 * self.S, 8)
-        Winv = self._implicit_inverse(dC, wk)  # (I - G dC)^-1 per vehicle: this control step's damper solve
         if self.fused is None:
-            return self._advance_steps(x0, WW, dC, Winv)
+            return self._advance_steps(x0, WW, dC, self._implicit_inverse(dC, wk))
+        # (I - G dC)^-1 per vehicle: this control step's damper solve (in the kernel: per row, in C)
+        Winv = None if self.kernel else self._implicit_inverse(dC, wk)
         x, out, power, lift = self._advance_fused(Z, dC, c_bars, Winv, wk)
         if lift is None:
             return x, out, power, wk["no_lift"]
         if lift.any():  # a tire lifts off: those vehicles take the internal steps one by one
             rows = np.nonzero(lift)[0]
             rr = rows if len(rows) > 1 else np.repeat(rows, 2)  # >= 2 rows: same BLAS kernel
-            if isinstance(Winv, _BatchLU):
+            if Winv is None:  # LAPACK inverses of these rows (as for small batches without the kernel)
+                Wr = _inv(self.G_neg[None] * dC[rr][:, None, :] + self.eye_nb)
+            elif isinstance(Winv, _BatchLU):
                 Wr = Winv.inverse_rows(rr)
             else:  # (R, nb, nb) or one (1, nb, nb) matrix (broadcast)
                 Wr = Winv[rr] if Winv.shape[0] > 1 else Winv
@@ -750,8 +772,9 @@ class RideCore:
             no_lift.flags.writeable = False
             Z = np.zeros((R, n_in + 1))
             Z[:, n_in] = 1.0  # the constant input of the fused product (static tire loads)
-            wk = dict(Z=Z, Y=np.zeros((R, ncol)), taus=np.zeros((R, self.g * nb)), no_lift=no_lift)
-            if R >= GJ_MIN_ROWS:
+            wk = dict(Z=Z, Y=np.zeros((R, ncol)), taus=np.zeros((R, self.g * nb)), no_lift=no_lift,
+                      power=np.zeros(R))
+            if R >= GJ_MIN_ROWS and not self.kernel:
                 wk.update(M=np.zeros((nb, nb, R)), T=np.zeros((nb, nb, R)))
             wk["single"] = key == -1
             st.work[key] = wk
@@ -794,19 +817,30 @@ class RideCore:
         Y = wk["Y"]
         np.matmul(Z, fz["A"], out=Y)  # [x_g (ns) | r_j (g nb) | F_j (4 g) | out (n_out)]: tau-free parts
         taus = wk["taus"]
-        Hc = fz["Hc"]
-        ss = None
-        for j in range(g):
-            r = Y[:, ns + nb * j:ns + nb * (j + 1)]
-            if j:
-                r = r + taus[:, :nb * j] @ Hc[j]
-            s_ = _solve(Winv, r)  # mean bar rates of internal step j
-            np.multiply(dC, s_, out=taus[:, nb * j:nb * (j + 1)])
-            s_ *= s_
-            if ss is None:
-                ss = s_
-            else:
-                ss += s_
+        if Winv is None:  # compiled kernel: the torques and the mean dissipated power of every row
+            power = wk["power"]
+            _damper.solve(Y[:, ns:ns + g * nb], fz["Hs"], self.G_neg, dC, c_bars, taus, power, g)
+            power = power.copy()
+        else:
+            Hc = fz["Hc"]
+            ss = None
+            for j in range(g):
+                r = Y[:, ns + nb * j:ns + nb * (j + 1)]
+                if j:
+                    r = r + taus[:, :nb * j] @ Hc[j]
+                s_ = _solve(Winv, r)  # mean bar rates of internal step j
+                np.multiply(dC, s_, out=taus[:, nb * j:nb * (j + 1)])
+                s_ *= s_
+                if ss is None:
+                    ss = s_
+                else:
+                    ss += s_
+            # mean dissipated power: sum over bars of Ct s^2, averaged over the internal steps
+            if R < GJ_MIN_ROWS:
+                power = np.matmul(ss[:, None, :], c_bars[:, :, None])[:, 0, 0]
+            else:  # (no stacked BLAS calls in large batches: see _solve)
+                power = np.einsum("ij,ij->i", ss, c_bars)
+            power *= 1.0 / g
         # the damper torques' share (C is zero on the r_j columns, already used)
         if R >= GJ_MIN_ROWS:  # accumulated by BLAS into Y (as Y^T += C^T taus^T, in place)
             _dgemm(1.0, fz["C"].T, taus.T, beta=1.0, c=Y.T, overwrite_c=True)
@@ -816,12 +850,6 @@ class RideCore:
         o0 = f0 + 4 * g
         Fv = Y[:, f0:o0]  # total vertical tire forces at the start of each internal step
         lift = (Fv < 0.0).any(axis=1) if Fv.min() < 0.0 else None  # rows with lift-off are redone
-        # mean dissipated power: sum over bars of Ct s^2, averaged over the internal steps
-        if R < GJ_MIN_ROWS:
-            power = np.matmul(ss[:, None, :], c_bars[:, :, None])[:, 0, 0]
-        else:  # (no stacked BLAS calls in large batches: see _solve)
-            power = np.einsum("ij,ij->i", ss, c_bars)
-        power *= 1.0 / g
         return Y[:, :ns], Y[:, o0:], power, lift
 
     def _advance_steps(self, x, WW, dC, Winv):
