@@ -148,8 +148,17 @@ class DiscreteRide:
             raise ValueError(f"internal time step must be in (0, 0.02] s, got {dt}")
         cont = ContinuousRide.build(model, ct_base, filters)
         Phi, Gam = zoh(cont.A, cont.B, dt)
-        Gw, Gt, Gl = Gam[:, :8], Gam[:, 8:16], Gam[:, 16:20]
         n = model.n
+        # Structural zeros: Phi = expm(A dt) is exactly zero where state j cannot reach state i in
+        # the graph of A (e.g. the ISO filters never act on the vehicle, and the filters of
+        # different axes are uncoupled); expm leaves ~1e-17 of rounding there: clear it (the
+        # batched step relies on that sparsity, see envs.core._build_fused)
+        reach = (np.abs(cont.A) > 0) | np.eye(len(cont.A), dtype=bool)
+        for _ in range(int(np.ceil(np.log2(len(reach)))) + 1):
+            reach = (reach.astype(np.int64) @ reach.astype(np.int64)) > 0
+        assert np.abs(Phi[~reach]).max(initial=0.0) < 1e-12 * np.abs(Phi).max()
+        Phi[~reach] = 0.0
+        Gw, Gt, Gl = Gam[:, :8], Gam[:, 8:16], Gam[:, 16:20]
         G = model.Jt @ Gt[:n] / dt
         return DiscreteRide(cont, dt, Phi, Gw, Gt, Gl, G)
 

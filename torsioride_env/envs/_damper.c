@@ -1,4 +1,5 @@
-/* The implicit damper solve of one control step, per vehicle (row), in C.
+/* The implicit damper solve of one control step, per vehicle (row), in C; and the sparse part of
+   the fused product (filter_add, below).
 
    Optional compiled kernel of torsioride_env.envs.core (RideCore._advance_fused); when it is not
    built, core.py does the same arithmetic with numpy (LAPACK inverses for small batches, an LU
@@ -44,6 +45,7 @@ typedef struct {
 /* RB rows at a time, the row index innermost (independent rows: the compiler vectorises and
    overlaps them); nb a compile-time constant at the call sites (fully unrolled loops). */
 #define RB 4
+#define FB 8 /* rows at a time in filter_add */
 
 static inline __attribute__((always_inline)) void block(const int nb, const int g, const double *const *yr,
                                                         const double *const *d, const double *const *c,
@@ -210,10 +212,92 @@ done:
     return res;
 }
 
+
+/* filter_add(Zf, Y, cols, ptr, rows, vals): Y[i, cols[c]] += sum_{k in ptr[c]..ptr[c+1]} Zf[i, rows[k]] vals[k]
+   for every row i: the sparse part of the fused product (the ISO filter states feed only the
+   filter states and the filter outputs, block-diagonally).  Zf (R, nf) and Y (R, ncol) float64 with
+   contiguous rows; cols, ptr, rows int64; vals float64. */
+static int get_idx(PyObject *o, Py_buffer *b, const char *name)
+{
+    if (PyObject_GetBuffer(o, b, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        return 0;
+    const char *f = b->format ? b->format : "B";
+    if (*f == '<' || *f == '=' || *f == '@')
+        f++;
+    if (b->itemsize != 8 || !(strcmp(f, "q") == 0 || strcmp(f, "l") == 0) || b->ndim != 1) {
+        PyErr_Format(PyExc_TypeError, "_damper.filter_add: %s must be a 1-d int64 array", name);
+        PyBuffer_Release(b);
+        b->obj = NULL;
+        return 0;
+    }
+    return 1;
+}
+
+static PyObject *filter_add(PyObject *self, PyObject *args)
+{
+    PyObject *oZ, *oY, *oc, *op, *orow, *ov;
+    if (!PyArg_ParseTuple(args, "OOOOOO", &oZ, &oY, &oc, &op, &orow, &ov))
+        return NULL;
+    mat Z = {0}, Y = {0}, V = {0};
+    Py_buffer cb = {0}, pb = {0}, rb = {0};
+    PyObject *res = NULL;
+    if (!get_mat(oZ, &Z, 0, "Zf") || !get_mat(oY, &Y, 1, "Y") || !get_mat(ov, &V, 0, "vals")
+        || !get_idx(oc, &cb, "cols") || !get_idx(op, &pb, "ptr") || !get_idx(orow, &rb, "rows"))
+        goto done;
+    const long long *cols = (const long long *)cb.buf, *ptr = (const long long *)pb.buf,
+                    *rows = (const long long *)rb.buf;
+    const Py_ssize_t nc = cb.shape[0], nnz = rb.shape[0];
+    int ok = Y.rows == Z.rows && pb.shape[0] == nc + 1 && V.b.ndim == 1 && V.cols == nnz && ptr[0] == 0
+             && ptr[nc] == nnz;
+    for (Py_ssize_t c = 0; ok && c < nc; c++)
+        ok = cols[c] >= 0 && cols[c] < Y.cols && ptr[c + 1] >= ptr[c];
+    for (Py_ssize_t k = 0; ok && k < nnz; k++)
+        ok = rows[k] >= 0 && rows[k] < Z.cols;
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "_damper.filter_add: inconsistent shapes or indices");
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i0 = 0; i0 < Y.rows; i0 += FB) { /* FB rows at a time (independent sums) */
+        const double *z[FB];
+        double *y[FB];
+        int n = 0;
+        for (int r = 0; r < FB; r++) {
+            const Py_ssize_t i = i0 + r < Y.rows ? i0 + r : Y.rows - 1;
+            n += i0 + r < Y.rows;
+            z[r] = Z.p + i * Z.ld;
+            y[r] = (double *)Y.p + i * Y.ld;
+        }
+        for (Py_ssize_t c = 0; c < nc; c++) {
+            double acc[FB] = {0.0};
+            for (long long k = ptr[c]; k < ptr[c + 1]; k++) {
+                const double v = V.p[k];
+                const long long j = rows[k];
+                for (int r = 0; r < FB; r++)
+                    acc[r] += z[r][j] * v;
+            }
+            for (int r = 0; r < n; r++) /* (a repeated last row is not added twice) */
+                y[r][cols[c]] += acc[r];
+        }
+    }
+    Py_END_ALLOW_THREADS
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    release(&Z); release(&Y); release(&V);
+    if (cb.obj) PyBuffer_Release(&cb);
+    if (pb.obj) PyBuffer_Release(&pb);
+    if (rb.obj) PyBuffer_Release(&rb);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"solve", solve, METH_VARARGS,
      "solve(r, H, Gneg, dC, cbars, taus, power, g): the implicit damper solve of one control "
      "step for every row (see the C source's header); writes taus and power in place."},
+    {"filter_add", filter_add, METH_VARARGS,
+     "filter_add(Zf, Y, cols, ptr, rows, vals): Y[:, cols[c]] += Zf[:, rows[ptr[c]:ptr[c+1]]] @ "
+     "vals[ptr[c]:ptr[c+1]] for every c, in place (the sparse part of the fused product)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_damper",

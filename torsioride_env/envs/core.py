@@ -71,8 +71,6 @@ SCALE_POS = 0.05  # m (translations in "state" mode)
 SCALE_ANG = 0.05  # rad (rotations in "state" mode)
 SCALE_VEL = 0.5  # m/s (translational velocities in "state" mode)
 _ROT_COORDS = {"phi", "theta"}
-#: coordinates drawn by render.py (always among the outputs)
-RENDER_COORDS = ("z_s", "phi_s", "theta_s", "z_uf", "phi_uf", "z_ur", "phi_ur")
 
 
 def _is_rot(coord: str) -> bool:
@@ -283,6 +281,7 @@ class RideCore:
                                 np.ascontiguousarray(dd.Gl.T), np.ascontiguousarray((bro @ dd.Gl / h).T))
         self.sub_list = [self.subs[f] for f in fr]
         self.F0 = d.F0.copy()
+        self.zc_x = 16 * self.S + 1  # first column of the state in the work array Z (see _work)
         # output matrix at a control instant: [x, w_held, tau (nb), f_lift (4)] -> outputs
         self._build_outputs()
         self._build_fused()
@@ -394,9 +393,26 @@ class RideCore:
         bias = np.zeros((1, A.shape[1]))
         bias[0, ns + g * nb:ns + g * nb + 4 * g] = np.tile(self.F0, g)
         A = np.vstack([A, bias])
+        # rows in the order of the work array Z = [inputs (16 g) | 1 | x (ns)] (see _work)
+        A = A[np.r_[ns:n_in + 1, 0:ns]]
+        # The ISO filter states (the last nf of x) feed only the filter states and the filter
+        # outputs, block-diagonally per axis (~4 % of that block is non-zero): with the kernel the
+        # product is a dense one over the other rows plus this sparse part (filter_add).
+        nd = 16 * g + 1 + 2 * self.model.n
+        Af = A[nd:]
+        assert not Af[:, :2 * self.model.n].any()  # the filters never feed the vehicle
+        cols = np.nonzero(Af.any(axis=0))[0]
+        ptr, rows, vals = [0], [], []
+        for c in cols:
+            r = np.nonzero(Af[:, c])[0]
+            rows += r.tolist()
+            vals += Af[r, c].tolist()
+            ptr.append(len(rows))
         Hs = np.ascontiguousarray(np.vstack(Hc[1:]) if g > 1 else np.zeros((0, nb)))  # for the kernel
-        self.fused = dict(A=np.ascontiguousarray(A), Hc=Hc, Hs=Hs, C=np.ascontiguousarray(C), n_in=n_in,
-                          n_out=n_out)
+        self.fused = dict(A=np.ascontiguousarray(A), Ad=np.ascontiguousarray(A[:nd]), n_dense=nd,
+                          sparse=(cols.astype(np.int64), np.array(ptr, dtype=np.int64),
+                                  np.array(rows, dtype=np.int64), np.array(vals)),
+                          Hc=Hc, Hs=Hs, C=np.ascontiguousarray(C), n_in=n_in, n_out=n_out)
 
     # ------------------------------------------------------------------ outputs
     def _build_outputs(self):
@@ -426,8 +442,8 @@ class RideCore:
             rows_x.append(d.bar_rate[b]); rows_u.append(z); names.append(f"rate_bar{b}")
         # keep only what the step needs (every output column costs a column of the fused product):
         # seat accelerations, the ISO filter outputs, the chassis-side bar rotation and rate of each
-        # link, the gyro rates, the coordinates the renderer draws, and in "state" mode all of q, qd
-        keep = set([f"acc_{a}" for a in SEAT_OUTPUTS] + [f"q_{c}" for c in RENDER_COORDS]
+        # link, the gyro rates, and in "state" mode all of q, qd (the renderer reads the state: coords)
+        keep = set([f"acc_{a}" for a in SEAT_OUTPUTS]
                    + ["qd_phi_s", "qd_theta_s"] + [nm for nm in names if nm.startswith("iso_")]
                    + [f"rot_bar{b}" for b in self.bars[::2]] + [f"rate_bar{b}" for b in self.bars[::2]])
         if self.cfg.obs_mode == "state":
@@ -488,6 +504,12 @@ class RideCore:
         self.obs_hi32 = np.array([OBS_CLIP] * self.n_meas + [1.0] * self.nl, dtype=np.float32)
         self.obs_lo32 = -self.obs_hi32
         self.n_obs = len(names)
+
+    def coords(self, x: np.ndarray) -> dict:
+        """Generalised coordinates (model.COORDS, m and rad) of one state vector x (ns,)."""
+        n = self.model.n
+        q = self.model.T @ x[:n]
+        return dict(zip(COORDS, q.tolist()))
 
     # ------------------------------------------------------------------ batch construction
     def new_state(self, rows: int) -> BatchState:
@@ -694,26 +716,31 @@ class RideCore:
                 c_end = dlt
             else:
                 c_phys = c_end = c_cmd
-            c_bars = c_phys.repeat(2, axis=1)  # (R, nb): both bars of a link
-            dC = c_bars - self.ct_min_bars  # commanded damping above the shared matrices' Ct_min
+            R = a.shape[0]
+            wk = self._work(st, R)
+            c_bars, dC = wk["c_bars"], wk["dC"]
+            c_bars.reshape(R, self.nl, 2)[:] = c_phys[:, :, None]  # (R, nb): both bars of a link
+            np.subtract(c_bars, self.ct_min_bars, out=dC)  # commanded damping above the matrices' Ct_min
             if st.k.max() >= self.n_control:
                 self._overrun()
-        R = dC.shape[0]
-        wk = self._work(st, -1 if single else R)
+        if single:
+            wk = self._work(st, -1)
         Z = wk["Z"]
         ns = self.ns
-        if st.x.base is not Z:  # the state lives in the work array's first columns from now on
-            Z[:, :ns] = st.x
-            st.x = Z[:, :ns]
+        zx = self.zc_x
+        if st.x.base is not Z:  # the state lives in the work array's last columns from now on
+            Z[:, zx:] = st.x
+            st.x = Z[:, zx:]
         # terrain inputs of this control step: held, then start-of-step values of each internal step
+        nu = 16 * self.S
         if single:
-            Z[:, ns:ns + 16 * self.S] = st.U[st.k[0], st.wrow[0]]
+            Z[:, :nu] = st.U[st.k[0], st.wrow[0]]
         else:
             k0 = st.k[0]
             if st.wid and (st.k == k0).all():  # the usual case: one contiguous block
-                Z[:, ns:ns + 16 * self.S] = st.U[k0]
+                Z[:, :nu] = st.U[k0]
             else:
-                Z[:, ns:ns + 16 * self.S] = st.U[st.k, st.wrow]
+                Z[:, :nu] = st.U[st.k, st.wrow]
         x, out, power, lift = self._physics(Z, dC, c_bars, wk)
         np.copyto(st.x, x)
         st.k += 1
@@ -733,10 +760,9 @@ class RideCore:
             f"when changing episode_s or control_period, or call reset()")
 
     def _physics(self, Z, dC, c_bars, wk):
-        """The internal steps of one control period for the rows of Z = [x, inputs] (pure)."""
-        ns = self.ns
-        x0 = Z[:, :ns]
-        WW = Z[:, ns:ns + 16 * self.S].reshape(-1, 2 * self.S, 8)
+        """The internal steps of one control period for the rows of Z = [inputs, 1, x] (pure)."""
+        x0 = Z[:, self.zc_x:]
+        WW = Z[:, :16 * self.S].reshape(-1, 2 * self.S, 8)
         if self.fused is None:
             return self._advance_steps(x0, WW, dC, self._implicit_inverse(dC, wk))
         # (I - G dC)^-1 per vehicle: this control step's damper solve (in the kernel: per row, in C)
@@ -765,15 +791,14 @@ class RideCore:
         R = 2 if key == -1 else key
         if wk is None:
             fz = self.fused
-            n_in = fz["n_in"] if fz is not None else self.ns + 16 * self.S
             ncol = fz["A"].shape[1] if fz is not None else 1
             nb = self.nb
             no_lift = np.zeros(R, dtype=bool)
             no_lift.flags.writeable = False
-            Z = np.zeros((R, n_in + 1))
-            Z[:, n_in] = 1.0  # the constant input of the fused product (static tire loads)
+            Z = np.zeros((R, self.zc_x + self.ns))  # [inputs (16 S) | 1 | x (ns)]
+            Z[:, self.zc_x - 1] = 1.0  # the constant input of the fused product (static tire loads)
             wk = dict(Z=Z, Y=np.zeros((R, ncol)), taus=np.zeros((R, self.g * nb)), no_lift=no_lift,
-                      power=np.zeros(R))
+                      power=np.zeros(R), c_bars=np.zeros((R, nb)), dC=np.zeros((R, nb)))
             if R >= GJ_MIN_ROWS and not self.kernel:
                 wk.update(M=np.zeros((nb, nb, R)), T=np.zeros((nb, nb, R)))
             wk["single"] = key == -1
@@ -815,7 +840,13 @@ class RideCore:
         g, ns, nb = self.g, self.ns, self.nb
         R = Z.shape[0]
         Y = wk["Y"]
-        np.matmul(Z, fz["A"], out=Y)  # [x_g (ns) | r_j (g nb) | F_j (4 g) | out (n_out)]: tau-free parts
+        # [x_g (ns) | r_j (g nb) | F_j (4 g) | out (n_out)]: the tau-free parts
+        if self.kernel:  # a dense product over the inputs and the vehicle states, the filters' sparse share
+            nd = fz["n_dense"]
+            np.matmul(Z[:, :nd], fz["Ad"], out=Y)
+            _damper.filter_add(Z[:, nd:], Y, *fz["sparse"])
+        else:
+            np.matmul(Z, fz["A"], out=Y)
         taus = wk["taus"]
         if Winv is None:  # compiled kernel: the torques and the mean dissipated power of every row
             power = wk["power"]
@@ -907,11 +938,11 @@ class RideCore:
 
     def observe(self, out: np.ndarray, c_app: np.ndarray) -> np.ndarray:
         o = np.empty((out.shape[0], self.n_obs), dtype=np.float32)
-        meas = out[:, self.obs_src]
-        meas *= self.inv_scale
-        np.minimum(meas, OBS_CLIP, out=meas)
-        np.maximum(meas, -OBS_CLIP, out=meas)
-        o[:, :self.n_meas] = meas
+        nm = self.n_meas
+        meas = o[:, :nm]  # the sources are out[:, :n_meas]; clipped after the (monotonic) cast
+        np.multiply(out[:, :nm], self.inv_scale, out=meas, casting="same_kind")
+        np.minimum(meas, np.float32(OBS_CLIP), out=meas)
+        np.maximum(meas, np.float32(-OBS_CLIP), out=meas)
         u = (c_app - self.ct_min) * self.unit_slope
         u -= 1.0
         np.minimum(u, 1.0, out=u)

@@ -16,9 +16,8 @@ def render_frame(env) -> np.ndarray:
 
     core = env.core
     out = np.asarray(env._last)  # the last step's outputs (core.out_index order)
-    oi = core.out_index
     p = core.params
-    q = {c: out[oi[f"q_{c}"]] for c in ("z_s", "phi_s", "theta_s", "z_uf", "phi_uf", "z_ur", "phi_ur")}
+    q = core.coords(env._st.x[0])  # m, rad
     fig = Figure(figsize=(6.4, 3.6), dpi=100)
     FigureCanvasAgg(fig)
     ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
