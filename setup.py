@@ -7,4 +7,11 @@ still succeeds and the environment uses its numpy implementation of the same ari
 
 from setuptools import Extension, setup
 
-setup(ext_modules=[Extension("torsioride_env.envs._damper", ["torsioride_env/envs/_damper.c"], optional=True)])
+import sys
+
+# no fused multiply-add contraction: the kernels repeat the Python-float arithmetic of a single
+# environment operation by operation (bit-identical results; FMA is baseline on e.g. aarch64)
+_flags = [] if sys.platform == "win32" else ["-ffp-contract=off"]
+
+setup(ext_modules=[Extension("torsioride_env.envs._damper", ["torsioride_env/envs/_damper.c"],
+                             extra_compile_args=_flags, optional=True)])

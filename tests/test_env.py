@@ -183,11 +183,13 @@ def test_vector_matches_single(N):
     assert n_auto >= 2 * N
 
 
-def test_single_matches_vector_all_info():
-    """Every info entry, with the optional reward terms and the actuator lag on (the single
-    environment computes them on Python floats, the vector environment in numpy)."""
-    kw = dict(axle="both", episode_s=0.3, preroll_s=0.1, w_rot=0.3, w_travel=0.2, w_rate=0.1,
-              actuator_lag=0.02, obs_mode="state")
+@pytest.mark.parametrize("weights,obs_mode", [(dict(w_rot=0.3, w_travel=0.2, w_rate=0.1), "state"),
+                                              ({}, "state"), ({}, "sensors")])
+def test_single_matches_vector_all_info(weights, obs_mode):
+    """Every info entry, with and without the optional reward terms, the actuator lag on (the single
+    environment computes them on Python floats, the vector environment in numpy or, with the
+    default weights, in the compiled ``post`` kernel)."""
+    kw = dict(axle="both", episode_s=0.3, preroll_s=0.1, actuator_lag=0.02, obs_mode=obs_mode, **weights)
     venv = TorsioRideVectorEnv(num_envs=3, **kw)
     envs = [gym.make("TorsioRide-v0", max_episode_steps=30, **kw) for _ in range(3)]
     venv.reset(seed=4)
@@ -271,41 +273,60 @@ def _need_kernel():
 
 @pytest.mark.parametrize("axle,dt", [("both", 0.005), ("front", 0.005), ("both", 0.0025), ("rear", 0.01)])
 def test_damper_kernel_matches_lapack(axle, dt):
-    """The compiled per-vehicle damper solve against LAPACK inverses and the step recursion
-    written out in numpy: torques and dissipated power to rounding, for nb = 4 / 8 and g = 1, 2, 4,
-    odd row counts (the last block of rows is padded), extreme damping and strided inputs."""
+    """The compiled per-vehicle step (damper solve and tire lift-off) against LAPACK inverses and
+    the recursion written out in numpy: torques, lift-off forces, power and the corrected outputs
+    to rounding, for nb = 4 / 8 and g = 1, 2, 4, odd row counts (the last block of rows is padded),
+    extreme damping, rows with and without lift-off."""
     C = _need_kernel()
     core = C.RideCore(C.RideConfig(axle=axle, dt=dt), kernel=True)
-    g, nb = core.g, core.nb
+    g, nb, ns = core.g, core.nb, core.ns
     fz = core.fused
+    Ht, Hl, Ft, Fl, CL = fz["kern"]
+    f0 = ns + g * nb
     rng = np.random.default_rng(1)
     for R in (2, 5, 70):
         dC = np.repeat(rng.uniform(0, 1, (R, core.nl)) * (core.ct_max - core.ct_min), 2, axis=1)
         dC[0] = 0.0
         dC[-1] = np.repeat(core.ct_max - core.ct_min, 2)
         cb = dC + core.ct_min_bars
-        big = rng.normal(size=(R, g * nb + 7))
-        r = big[:, 3:3 + g * nb]  # a strided view, as the step passes it
-        taus, power = np.full((R, g * nb), np.nan), np.full(R, np.nan)
-        C._damper.solve(r, fz["Hs"], core.G_neg, dC, cb, taus, power, g)
+        Y = rng.normal(size=(R, fz["A"].shape[1]))
+        Y[:, f0:f0 + 4 * g] = rng.uniform(-0.3, 1.0, (R, 4 * g)) * 1e4  # some tires pull: lift-off
+        Y[:R // 2, f0:f0 + 4 * g] = np.abs(Y[:R // 2, f0:f0 + 4 * g])  # ... and some rows without
+        Y[R // 2:, f0 + 1] = -500.0  # (at least one tire per remaining row)
+        Y0 = Y.copy()
+        taus, fls = np.full((R, g * nb), np.nan), np.full((R, 4 * g), np.nan)
+        power, lf = np.full(R, np.nan), np.full(R, np.nan)
+        n_lift = C._damper.solve(Y, ns, f0, Ht, Hl, Ft, Fl, CL, core.G_neg, dC, cb, taus, fls, power, lf, g)
         W = np.linalg.inv(np.eye(nb) + core.G_neg[None] * dC[:, None, :])
-        t_ref = np.zeros((R, g * nb))
-        p_ref = np.zeros(R)
+        t_ref, l_ref, p_ref = np.zeros((R, g * nb)), np.zeros((R, 4 * g)), np.zeros(R)
         for j in range(g):
-            rj = r[:, nb * j:nb * (j + 1)].copy()
-            if j:
-                rj += t_ref[:, :nb * j] @ fz["Hc"][j]
-            s = np.einsum("rij,rj->ri", W, rj)
+            F = Y0[:, f0 + 4 * j:f0 + 4 * j + 4].copy()
+            r = Y0[:, ns + nb * j:ns + nb * (j + 1)].copy()
+            for i in range(j):
+                F += t_ref[:, nb * i:nb * (i + 1)] @ Ft[nb * (j * (j - 1) // 2 + i):][:nb]
+                F += l_ref[:, 4 * i:4 * (i + 1)] @ Fl[4 * (j * (j - 1) // 2 + i):][:4]
+                r += t_ref[:, nb * i:nb * (i + 1)] @ Ht[nb * (j * (j - 1) // 2 + i):][:nb]
+            l_ref[:, 4 * j:4 * j + 4] = np.where(F < 0, -F, 0.0)
+            for i in range(j + 1):
+                r += l_ref[:, 4 * i:4 * (i + 1)] @ Hl[4 * (j * (j + 1) // 2 + i):][:4]
+            s = np.einsum("rij,rj->ri", W, r)
             t_ref[:, nb * j:nb * (j + 1)] = dC * s
             p_ref += (cb * s * s).sum(axis=1) / g
-        np.testing.assert_allclose(taus, t_ref, rtol=0, atol=1e-12 * np.abs(t_ref).max())
-        np.testing.assert_allclose(power, p_ref, rtol=1e-12)
-    with pytest.raises(TypeError):
-        C._damper.solve(r.astype(np.float32), fz["Hs"], core.G_neg, dC, cb, taus, power, g)
-    with pytest.raises(ValueError):
-        C._damper.solve(r[:-1], fz["Hs"], core.G_neg, dC, cb, taus, power, g)
-    with pytest.raises((TypeError, BufferError, ValueError)):
-        C._damper.solve(r, fz["Hs"], core.G_neg, dC, cb, taus, power[::2][:R], g)
+        lifted = (l_ref > 0).any(axis=1)
+        assert 0 < lifted.sum() < R and n_lift == lifted.sum()
+        np.testing.assert_array_equal(lf > 0, lifted)
+        np.testing.assert_allclose(taus, t_ref, rtol=0, atol=1e-11 * np.abs(t_ref).max())
+        np.testing.assert_allclose(fls, l_ref, rtol=0, atol=1e-11 * np.abs(l_ref).max())
+        np.testing.assert_allclose(power, p_ref, rtol=1e-11)
+        Y_ref = Y0 + np.where(lifted[:, None], l_ref @ CL, 0.0)
+        np.testing.assert_allclose(Y, Y_ref, rtol=0, atol=1e-11 * np.abs(Y_ref).max())
+    args = [Y, ns, f0, Ht, Hl, Ft, Fl, CL, core.G_neg, dC, cb, taus, fls, power, lf, g]
+    with pytest.raises(TypeError):  # float32
+        C._damper.solve(*args[:9], dC.astype(np.float32), *args[10:])
+    with pytest.raises(ValueError):  # a row count that does not match
+        C._damper.solve(*args[:11], taus[:-1], *args[12:])
+    with pytest.raises(ValueError):  # a column range outside Y
+        C._damper.solve(Y, Y.shape[1], *args[2:])
 
 
 @pytest.mark.parametrize("N", (1, 70))

@@ -1,58 +1,61 @@
-/* The implicit damper solve of one control step, per vehicle (row), in C; and the sparse part of
-   the fused product (filter_add, below).
+/* Compiled kernels of the batched ride step (torsioride_env.envs.core, RideCore._advance_fused).
 
-   Optional compiled kernel of torsioride_env.envs.core (RideCore._advance_fused); when it is not
-   built, core.py does the same arithmetic with numpy (LAPACK inverses for small batches, an LU
-   vectorised over the batch for large ones).  Pure arithmetic: no physics is defined here.
+   Optional: when this extension is not built, core.py does the same arithmetic with numpy (LAPACK
+   inverses or an LU vectorised over the batch, tire lift-off redone step by step); both agree
+   to rounding (tests).  Pure arithmetic on matrices built by core.py: no physics is defined here.
 
-   For every row i (a vehicle) and every internal step j = 0 .. g-1 of the control period:
+   solve(Y, r0, f0, Ht, Hl, Ft, Fl, CL, Gneg, dC, cbars, taus, fls, power, lift, g) -> rows lifted
+   For every row i (a vehicle) and internal step j = 0 .. g-1 of the control period, in order:
 
-       A_i   = I + Gneg diag(dC_i)                   (nb x nb; Gneg = -G, G the bar-rate response
-                                                      to bar torque over one internal step, s/(N m s))
-       r_ij  = r[i, nb j : nb (j+1)] + [tau_i0 .. tau_i(j-1)] Hc_j      (rad/s; r: the tau-free
-                                                      part, from the fused product)
-       s_ij  = A_i^-1 r_ij                            mean bar rates of internal step j (rad/s)
-       tau_ij = dC_i * s_ij                           extra damper torques (N m)
-       power_i = (1/g) sum_j sum_b cbars_ib s_ijb^2   mean dissipated power (W)
+       F_ij   = Y[i, f0 + 4j : +4] + [tau_i0 .. tau_i(j-1)] Ft_j + [fl_i0 .. fl_i(j-1)] Fl_j
+                                   total vertical tire forces at the start of step j (N)
+       fl_ij  = max(0, -F_ij)      the lift-off correction (eq. 19: a tire cannot pull), N
+       r_ij   = Y[i, r0 + nb j : +nb] + [tau_i0 .. tau_i(j-1)] Ht_j + [fl_i0 .. fl_ij] Hl_j  (rad/s)
+       A_i    = I + Gneg diag(dC_i) (nb x nb; Gneg = -G, G the bar-rate response to bar torque)
+       s_ij   = A_i^-1 r_ij        mean bar rates of internal step j (rad/s)
+       tau_ij = dC_i * s_ij        extra damper torques (N m)
+       power_i = (1/g) sum_j sum_b cbars_ib s_ijb^2     mean dissipated power (W)
+       lift_i = 1 if any fl_ij > 0 else 0;  and then, for the rows with lift-off only,
+       Y[i, :] += [fl_i0 .. fl_i(g-1)] CL    (the lift-off forces' share of the state and outputs)
 
    A_i is factored once per row by an LU without pivoting; that is safe: A = I + B D with
    B = -G symmetric positive semi-definite and D = diag(dC) >= 0 has leading principal minors
-   det(I + B_k D_k) >= 1 (see RideCore._implicit_inverse).  The operation order is that of
-   the numpy LU (core._BatchLU), so both agree to rounding.
+   det(I + B_k D_k) >= 1 (see RideCore._implicit_inverse).
 
-   Arguments (all float64 arrays with contiguous rows, any row stride; shapes checked):
-       r      (R, g nb)     tau-free parts r_ij, i.e. Y[:, col0 : col0 + g nb] (read)
-       H      (sum_j j nb, nb)  Hc_1 .. Hc_(g-1) stacked (read; ignored if g = 1)
-       Gneg   (nb, nb)      (read)
-       dC     (R, nb)       commanded damping above the shared matrices' Ct_min, >= 0 (read)
-       cbars  (R, nb)       total damping per bar, for the power (read)
-       taus   (R, g nb)     out: tau_ij
-       power  (R,)          out: power_i (any stride)
-       g      int           internal steps per control period
+   Arguments: float64 arrays whose rows are contiguous (any row stride), shapes checked:
+       Y (R, ncol) read (and updated for rows with lift-off); CL (4 g, ncol); Ht (sum_j j nb, nb), Hl (sum_j (j+1) 4, nb), Ft (sum_j j nb, 4),
+       Fl (sum_j 4 j, 4) the stacked correction matrices (j = 1 .. g-1 for Ht, Ft, Fl; 0 .. g-1
+       for Hl); Gneg (nb, nb); dC, cbars (R, nb) read; taus (R, g nb), fls (R, 4 g), power (R,),
+       lift (R,) written.
+
+   filter_add, post: see below.
 */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <string.h>
+#include <math.h>
 
 #define NB_MAX 16
-
-typedef struct {
-    Py_buffer b;
-    const double *p;
-    Py_ssize_t rows, cols, ld; /* ld: row stride in doubles */
-} mat;
-
+#define G_MAX 64
 /* RB rows at a time, the row index innermost (independent rows: the compiler vectorises and
-   overlaps them); nb a compile-time constant at the call sites (fully unrolled loops). */
+   overlaps them); nb and g compile-time constants at the main call sites (unrolled loops). */
 #define RB 4
 #define FB 8 /* rows at a time in filter_add */
 
-static inline __attribute__((always_inline)) void block(const int nb, const int g, const double *const *yr,
-                                                        const double *const *d, const double *const *c,
-                                                        double *const *t, double *pw, const double *H,
-                                                        const double *Gneg, const double inv_g)
+typedef struct {
+    const double *Y, *Ht, *Hl, *Ft, *Fl, *Gneg, *CL;
+    Py_ssize_t r0, f0, ncol;
+    double inv_g;
+} consts;
+
+static inline __attribute__((always_inline)) int block(const int nb, const int g, const consts *K,
+                                                       const double *const *y, const double *const *d,
+                                                       const double *const *c, double *const *t,
+                                                       double *const *fl, double *pw, double *lf)
 {
-    double A[NB_MAX * NB_MAX][RB], ipiv[NB_MAX][RB], s[NB_MAX][RB], ss[NB_MAX][RB];
+    double A[NB_MAX * NB_MAX][RB], ipiv[NB_MAX][RB], s[NB_MAX][RB], ss[NB_MAX][RB], F[4][RB];
+    int lifted[RB] = {0};
+    const double *Gneg = K->Gneg;
     for (int p = 0; p < nb; p++)
         for (int q = 0; q < nb; q++)
             for (int r = 0; r < RB; r++)
@@ -71,23 +74,47 @@ static inline __attribute__((always_inline)) void block(const int nb, const int 
     for (int k = 0; k < nb; k++)
         for (int r = 0; r < RB; r++)
             ipiv[k][r] = 1.0 / A[k * nb + k][r];
-    const double *Hj = H;
+    const double *Ht = K->Ht, *Hl = K->Hl, *Ft = K->Ft, *Fl = K->Fl;
     for (int j = 0; j < g; j++) {
-        for (int q = 0; q < nb; q++)
+        const int mt = j * nb, ml = 4 * j;
+        /* tire forces at the start of step j and the lift-off correction */
+        for (int q = 0; q < 4; q++) {
+            double acc[RB];
             for (int r = 0; r < RB; r++)
-                s[q][r] = yr[r][nb * j + q];
-        if (j) { /* corrections of the earlier internal steps' torques */
-            const int m = j * nb;
-            for (int q = 0; q < nb; q++) {
-                double acc[RB] = {0.0};
-                for (int p = 0; p < m; p++)
-                    for (int r = 0; r < RB; r++)
-                        acc[r] += t[r][p] * Hj[p * nb + q];
+                acc[r] = y[r][K->f0 + 4 * j + q];
+            for (int p = 0; p < mt; p++)
                 for (int r = 0; r < RB; r++)
-                    s[q][r] += acc[r];
-            }
-            Hj += (Py_ssize_t)m * nb;
+                    acc[r] += t[r][p] * Ft[p * 4 + q];
+            for (int p = 0; p < ml; p++)
+                for (int r = 0; r < RB; r++)
+                    acc[r] += fl[r][p] * Fl[p * 4 + q];
+            for (int r = 0; r < RB; r++)
+                F[q][r] = acc[r];
         }
+        Ft += (Py_ssize_t)mt * 4;
+        Fl += (Py_ssize_t)ml * 4;
+        for (int q = 0; q < 4; q++)
+            for (int r = 0; r < RB; r++) {
+                const double v = F[q][r] < 0.0 ? -F[q][r] : 0.0;
+                fl[r][ml + q] = v;
+                lifted[r] |= v > 0.0;
+            }
+        /* right-hand sides of the implicit damper equations */
+        for (int q = 0; q < nb; q++) {
+            double acc[RB];
+            for (int r = 0; r < RB; r++)
+                acc[r] = y[r][K->r0 + nb * j + q];
+            for (int p = 0; p < mt; p++)
+                for (int r = 0; r < RB; r++)
+                    acc[r] += t[r][p] * Ht[p * nb + q];
+            for (int p = 0; p < ml + 4; p++)
+                for (int r = 0; r < RB; r++)
+                    acc[r] += fl[r][p] * Hl[p * nb + q];
+            for (int r = 0; r < RB; r++)
+                s[q][r] = acc[r];
+        }
+        Ht += (Py_ssize_t)mt * nb;
+        Hl += (Py_ssize_t)(ml + 4) * nb;
         for (int k = 0; k < nb - 1; k++) /* forward: L y = r */
             for (int p = k + 1; p < nb; p++)
                 for (int r = 0; r < RB; r++)
@@ -101,7 +128,7 @@ static inline __attribute__((always_inline)) void block(const int nb, const int 
         }
         for (int q = 0; q < nb; q++)
             for (int r = 0; r < RB; r++) {
-                t[r][j * nb + q] = d[r][q] * s[q][r];
+                t[r][mt + q] = d[r][q] * s[q][r];
                 const double s2 = s[q][r] * s[q][r];
                 ss[q][r] = j ? ss[q][r] + s2 : s2;
             }
@@ -110,38 +137,17 @@ static inline __attribute__((always_inline)) void block(const int nb, const int 
         double acc = 0.0;
         for (int q = 0; q < nb; q++)
             acc += ss[q][r] * c[r][q];
-        pw[r] = acc * inv_g;
+        pw[r] = acc * K->inv_g;
+        lf[r] = lifted[r] ? 1.0 : 0.0;
     }
+    return 0;
 }
 
-
-static void rows_kernel(const mat *Y, const double *H, const double *Gneg, const mat *dC, const mat *cb,
-                        const mat *tau, double *power, Py_ssize_t pstride, int nb, int g)
-{
-    const double inv_g = 1.0 / (double)g;
-    const Py_ssize_t R = Y->rows;
-    for (Py_ssize_t i0 = 0; i0 < R; i0 += RB) {
-        const double *yr[RB], *d[RB], *c[RB];
-        double *t[RB], pw[RB];
-        int n = 0;
-        for (int r = 0; r < RB; r++) {
-            Py_ssize_t i = i0 + r < R ? i0 + r : R - 1; /* the last block repeats its last row */
-            n += i0 + r < R;
-            yr[r] = Y->p + i * Y->ld;
-            d[r] = dC->p + i * dC->ld;
-            c[r] = cb->p + i * cb->ld;
-            t[r] = (double *)tau->p + i * tau->ld; /* a repeated row writes the same values */
-        }
-        if (nb == 8 && g == 2)
-            block(8, 2, yr, d, c, t, pw, H, Gneg, inv_g);
-        else if (nb == 4 && g == 2)
-            block(4, 2, yr, d, c, t, pw, H, Gneg, inv_g);
-        else
-            block(nb, g, yr, d, c, t, pw, H, Gneg, inv_g);
-        for (int r = 0; r < n; r++)
-            power[(i0 + r) * pstride] = pw[r];
-    }
-}
+typedef struct {
+    Py_buffer b;
+    const double *p;
+    Py_ssize_t rows, cols, ld; /* ld: row stride in doubles */
+} mat;
 
 /* a float64 array of 1 or 2 dimensions whose rows are contiguous (any row stride) */
 static int get_mat(PyObject *o, mat *m, int writable, const char *name)
@@ -154,9 +160,9 @@ static int get_mat(PyObject *o, mat *m, int writable, const char *name)
     if (*f == '<' || *f == '=' || *f == '@')
         f++;
     if (strcmp(f, "d") != 0 || b->itemsize != (Py_ssize_t)sizeof(double) || b->ndim < 1 || b->ndim > 2
-        || b->strides[b->ndim - 1] != (Py_ssize_t)sizeof(double)
+        || (b->shape[b->ndim - 1] > 1 && b->strides[b->ndim - 1] != (Py_ssize_t)sizeof(double))
         || (b->ndim == 2 && b->strides[0] % (Py_ssize_t)sizeof(double) != 0)) {
-        PyErr_Format(PyExc_TypeError, "_damper.solve: %s must be a float64 array of 1 or 2 dimensions with "
+        PyErr_Format(PyExc_TypeError, "_damper: %s must be a float64 array of 1 or 2 dimensions with "
                      "contiguous rows", name);
         PyBuffer_Release(b);
         b->obj = NULL;
@@ -176,42 +182,103 @@ static void release(mat *m)
     m->b.obj = NULL;
 }
 
+static Py_ssize_t rows_kernel(const consts *K, const mat *Y, const mat *dC, const mat *cb, const mat *tau,
+                              const mat *fls, double *power, Py_ssize_t ps, double *lift, Py_ssize_t ls,
+                              int nb, int g)
+{
+    const Py_ssize_t R = Y->rows;
+    Py_ssize_t n_lift = 0;
+    for (Py_ssize_t i0 = 0; i0 < R; i0 += RB) {
+        const double *y[RB], *d[RB], *c[RB];
+        double *t[RB], *fl[RB], pw[RB], lf[RB];
+        int n = 0;
+        for (int r = 0; r < RB; r++) {
+            const Py_ssize_t i = i0 + r < R ? i0 + r : R - 1; /* the last block repeats its last row, */
+            n += i0 + r < R;                                  /* which writes the same values */
+            y[r] = Y->p + i * Y->ld;
+            d[r] = dC->p + i * dC->ld;
+            c[r] = cb->p + i * cb->ld;
+            t[r] = (double *)tau->p + i * tau->ld;
+            fl[r] = (double *)fls->p + i * fls->ld;
+        }
+        if (nb == 8 && g == 2)
+            block(8, 2, K, y, d, c, t, fl, pw, lf);
+        else if (nb == 4 && g == 2)
+            block(4, 2, K, y, d, c, t, fl, pw, lf);
+        else
+            block(nb, g, K, y, d, c, t, fl, pw, lf);
+        for (int r = 0; r < n; r++) {
+            power[(i0 + r) * ps] = pw[r];
+            lift[(i0 + r) * ls] = lf[r];
+            if (lf[r] > 0.0) { /* the lift-off forces' share of the state and the outputs */
+                n_lift++;
+                double *yw = (double *)y[r];
+                for (int p = 0; p < 4 * g; p++) {
+                    const double v = fl[r][p];
+                    if (v != 0.0) {
+                        const double *cl = K->CL + p * K->ncol;
+                        for (Py_ssize_t q = 0; q < K->ncol; q++)
+                            yw[q] += v * cl[q];
+                    }
+                }
+            }
+        }
+    }
+    return n_lift;
+}
+
 static PyObject *solve(PyObject *self, PyObject *args)
 {
-    PyObject *oY, *oH, *oG, *od, *oc, *ot, *op;
+    PyObject *oY, *oHt, *oHl, *oFt, *oFl, *oCL, *oG, *od, *oc, *ot, *ofl, *op, *olf;
+    Py_ssize_t r0, f0;
     int g;
-    if (!PyArg_ParseTuple(args, "OOOOOOOi", &oY, &oH, &oG, &od, &oc, &ot, &op, &g))
+    if (!PyArg_ParseTuple(args, "OnnOOOOOOOOOOOOi", &oY, &r0, &f0, &oHt, &oHl, &oFt, &oFl, &oCL, &oG, &od, &oc,
+                          &ot, &ofl, &op, &olf, &g))
         return NULL;
-    mat Y = {0}, H = {0}, G = {0}, d = {0}, c = {0}, t = {0}, pw = {0};
+    mat Y = {0}, Ht = {0}, Hl = {0}, Ft = {0}, Fl = {0}, CL = {0}, G = {0}, d = {0}, c = {0}, t = {0},
+        fl = {0}, pw = {0}, lf = {0};
     PyObject *res = NULL;
-    if (!get_mat(oY, &Y, 0, "r") || !get_mat(oH, &H, 0, "H") || !get_mat(oG, &G, 0, "Gneg")
+    if (!get_mat(oY, &Y, 1, "Y") || !get_mat(oCL, &CL, 0, "CL") || !get_mat(oHt, &Ht, 0, "Ht") || !get_mat(oHl, &Hl, 0, "Hl")
+        || !get_mat(oFt, &Ft, 0, "Ft") || !get_mat(oFl, &Fl, 0, "Fl") || !get_mat(oG, &G, 0, "Gneg")
         || !get_mat(od, &d, 0, "dC") || !get_mat(oc, &c, 0, "cbars") || !get_mat(ot, &t, 1, "taus")
-        || !get_mat(op, &pw, 1, "power"))
+        || !get_mat(ofl, &fl, 1, "fls") || !get_mat(op, &pw, 1, "power") || !get_mat(olf, &lf, 1, "lift"))
         goto done;
     const int nb = (int)G.cols;
     const Py_ssize_t R = Y.rows;
-    Py_ssize_t nh = 0;
-    for (int j = 1; j < g; j++)
-        nh += (Py_ssize_t)j * nb;
-    int ok = nb >= 1 && nb <= NB_MAX && g >= 1 && G.rows == nb && G.ld == nb && Y.cols == (Py_ssize_t)g * nb
+    Py_ssize_t nt = 0, nl = 0;
+    for (int j = 1; j < g; j++) {
+        nt += (Py_ssize_t)j * nb;
+        nl += 4 * (Py_ssize_t)j;
+    }
+    /* a matrix with no rows may come with any ld (numpy), so check ld only when it has rows */
+#define LD_OK(m, n) ((m).rows == 0 || (m).ld == (n))
+    int ok = nb >= 1 && nb <= NB_MAX && g >= 1 && g <= G_MAX && G.rows == nb && G.ld == nb && R >= 1
+             && r0 >= 0 && f0 >= 0 && r0 + (Py_ssize_t)g * nb <= Y.cols && f0 + 4 * (Py_ssize_t)g <= Y.cols
              && d.rows == R && d.cols == nb && c.rows == R && c.cols == nb && t.rows == R
-             && t.cols == (Py_ssize_t)g * nb && (g == 1 || (H.cols == nb && H.rows == nh && H.ld == nb))
-             && pw.b.ndim == 1 && pw.cols == R;
+             && t.cols == (Py_ssize_t)g * nb && fl.rows == R && fl.cols == 4 * (Py_ssize_t)g
+             && pw.b.ndim == 1 && pw.cols == R && lf.b.ndim == 1 && lf.cols == R
+             && (g == 1 || (Ht.rows == nt && Ht.cols == nb && LD_OK(Ht, nb) && Ft.rows == nt && Ft.cols == 4
+                            && LD_OK(Ft, 4) && Fl.rows == nl && Fl.cols == 4 && LD_OK(Fl, 4)))
+             && Hl.rows == nl + 4 * (Py_ssize_t)g && Hl.cols == nb && LD_OK(Hl, nb)
+             && CL.rows == 4 * (Py_ssize_t)g && CL.cols == Y.cols && CL.ld == Y.cols;
+#undef LD_OK
     if (!ok) {
         PyErr_Format(PyExc_ValueError, "_damper.solve: inconsistent shapes (rows %zd, nb %d, g %d)", R, nb, g);
         goto done;
     }
-    const Py_ssize_t pstride = pw.b.strides[0] / (Py_ssize_t)sizeof(double);
+    consts K = {Y.p, Ht.p, Hl.p, Ft.p, Fl.p, G.p, CL.p, r0, f0, Y.cols, 1.0 / (double)g};
+    const Py_ssize_t ps = pw.b.strides[0] / (Py_ssize_t)sizeof(double);
+    const Py_ssize_t ls = lf.b.strides[0] / (Py_ssize_t)sizeof(double);
+    Py_ssize_t n_lift;
     Py_BEGIN_ALLOW_THREADS
-    rows_kernel(&Y, H.p, G.p, &d, &c, &t, (double *)pw.p, pstride, nb, g);
+    n_lift = rows_kernel(&K, &Y, &d, &c, &t, &fl, (double *)pw.p, ps, (double *)lf.p, ls, nb, g);
     Py_END_ALLOW_THREADS
-    Py_INCREF(Py_None);
-    res = Py_None;
+    res = PyLong_FromSsize_t(n_lift);
 done:
-    release(&Y); release(&H); release(&G); release(&d); release(&c); release(&t); release(&pw);
+    release(&Y); release(&Ht); release(&Hl); release(&Ft); release(&Fl); release(&CL); release(&G); release(&d);
+    release(&c); release(&t); release(&fl); release(&pw); release(&lf);
     return res;
 }
-
 
 /* filter_add(Zf, Y, cols, ptr, rows, vals): Y[i, cols[c]] += sum_{k in ptr[c]..ptr[c+1]} Zf[i, rows[k]] vals[k]
    for every row i: the sparse part of the fused product (the ISO filter states feed only the
@@ -291,17 +358,120 @@ done:
     return res;
 }
 
+
+/* post(out, obs, met, c_app, power, ep, acc_w, acc_t, acc_p, K, nm, nl, i_iso, i_rot) -> rows not finite
+
+   The per-vehicle bookkeeping after the step of a batch (RideCore.post; the same arithmetic, in the
+   same order, as RideCore.single_result and the numpy path observe / reward_and_metrics / metrics):
+       aw = out[i_iso : i_iso + 10]^2;  acc_w += aw;  trav2 = (sum_l out[i_rot + l]^2) inv_nl;
+       acc_t += trav2;  acc_p += power;  n = max(ep, 1);
+       met = [comfort = aw0 wc0 + aw1 wc1 + aw2 wc2, rms = sqrt(acc_w / n) (10),
+              a_v = sqrt((1.4 rms0)^2 + (1.4 rms1)^2 + rms2^2), A8 = a_v a8f, sqrt(acc_t / n), acc_p / n]
+       obs = [clip(float32(out[:nm] inv_scale), +-oclip), clip(float32((c_app - ct_min) unit_slope - 1), +-1)]
+   K = [inv_scale (nm), ct_min (nl), unit_slope (nl), wc0, wc1, wc2, inv_nl, a8f, oclip].
+   obs float32 (R, nm + nl); met float64 (R, 16); ep int64 (R,); the rest float64. */
+static PyObject *post(PyObject *self, PyObject *args)
+{
+    PyObject *oo, *oobs, *omet, *oc, *op, *oep, *oaw, *oat, *oap, *oK;
+    int nm, nl, i_iso, i_rot;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOiiii", &oo, &oobs, &omet, &oc, &op, &oep, &oaw, &oat, &oap, &oK, &nm,
+                          &nl, &i_iso, &i_rot))
+        return NULL;
+    mat out = {0}, met = {0}, c = {0}, pw = {0}, aw = {0}, at = {0}, ap = {0}, K = {0};
+    Py_buffer ob = {0}, eb = {0};
+    PyObject *res = NULL;
+    if (!get_mat(oo, &out, 0, "out") || !get_mat(omet, &met, 1, "met") || !get_mat(oc, &c, 0, "c_app")
+        || !get_mat(op, &pw, 0, "power") || !get_mat(oaw, &aw, 1, "acc_w") || !get_mat(oat, &at, 1, "acc_t")
+        || !get_mat(oap, &ap, 1, "acc_p") || !get_mat(oK, &K, 0, "K") || !get_idx(oep, &eb, "ep"))
+        goto done;
+    if (PyObject_GetBuffer(oobs, &ob, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
+        goto done;
+    const Py_ssize_t R = out.rows;
+    const char *f = ob.format ? ob.format : "B";
+    if (*f == '<' || *f == '=' || *f == '@')
+        f++;
+    int ok = strcmp(f, "f") == 0 && ob.itemsize == 4 && ob.ndim == 2 && ob.shape[0] == R
+             && ob.shape[1] == nm + nl && nm >= 0 && nl >= 1 && i_iso >= 0 && i_iso + 10 <= out.cols
+             && i_rot >= 0 && i_rot + nl <= out.cols && nm <= out.cols && met.rows == R && met.cols == 16
+             && c.rows == R && c.cols == nl && pw.b.ndim == 1 && pw.cols == R && aw.rows == R && aw.cols == 10
+             && at.b.ndim == 1 && at.cols == R && ap.b.ndim == 1 && ap.cols == R && K.b.ndim == 1
+             && K.cols == nm + 2 * nl + 6 && eb.shape[0] == R;
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "_damper.post: inconsistent shapes");
+        goto done;
+    }
+    const double *inv_scale = K.p, *ct_min = K.p + nm, *us = K.p + nm + nl, *kk = K.p + nm + 2 * nl;
+    const double wc0 = kk[0], wc1 = kk[1], wc2 = kk[2], inv_nl = kk[3], a8f = kk[4];
+    const float oclip = (float)kk[5];
+    const long long *ep = (const long long *)eb.buf;
+    const Py_ssize_t pss = pw.b.strides[0] / 8, ats = at.b.strides[0] / 8, aps = ap.b.strides[0] / 8;
+    Py_ssize_t bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < R; i++) {
+        const double *o = out.p + i * out.ld;
+        double *a = (double *)aw.p + i * aw.ld, *m = (double *)met.p + i * met.ld;
+        float *ob_ = (float *)ob.buf + i * (nm + nl);
+        int fin = 1;
+        for (Py_ssize_t q = 0; q < out.cols; q++)
+            fin &= isfinite(o[q]) != 0;
+        bad += !fin;
+        double sq[10];
+        for (int q = 0; q < 10; q++) {
+            sq[q] = o[i_iso + q] * o[i_iso + q];
+            a[q] += sq[q];
+        }
+        double t2 = o[i_rot] * o[i_rot];
+        for (int l = 1; l < nl; l++)
+            t2 += o[i_rot + l] * o[i_rot + l];
+        t2 *= inv_nl;
+        double *att = (double *)at.p + i * ats, *app = (double *)ap.p + i * aps;
+        *att += t2;
+        *app += pw.p[i * pss];
+        const double n = ep[i] > 1 ? (double)ep[i] : 1.0;
+        m[0] = sq[0] * wc0 + sq[1] * wc1 + sq[2] * wc2;
+        for (int q = 0; q < 10; q++)
+            m[1 + q] = sqrt(a[q] / n);
+        const double x = 1.4 * m[1], y = 1.4 * m[2];
+        m[11] = sqrt(x * x + y * y + m[3] * m[3]);
+        m[12] = m[11] * a8f;
+        m[13] = sqrt(*att / n);
+        m[14] = *app / n;
+        m[15] = t2;
+        for (int q = 0; q < nm; q++) {
+            float v = (float)(o[q] * inv_scale[q]);
+            ob_[q] = v > oclip ? oclip : (v < -oclip ? -oclip : v);
+        }
+        const double *cc = c.p + i * c.ld;
+        for (int l = 0; l < nl; l++) {
+            float v = (float)((cc[l] - ct_min[l]) * us[l] - 1.0);
+            ob_[nm + l] = v > 1.0f ? 1.0f : (v < -1.0f ? -1.0f : v);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    res = PyLong_FromSsize_t(bad);
+done:
+    release(&out); release(&met); release(&c); release(&pw); release(&aw); release(&at); release(&ap);
+    release(&K);
+    if (ob.obj) PyBuffer_Release(&ob);
+    if (eb.obj) PyBuffer_Release(&eb);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"solve", solve, METH_VARARGS,
-     "solve(r, H, Gneg, dC, cbars, taus, power, g): the implicit damper solve of one control "
-     "step for every row (see the C source's header); writes taus and power in place."},
+     "solve(Y, r0, f0, Ht, Hl, Ft, Fl, CL, Gneg, dC, cbars, taus, fls, power, lift, g) -> number of rows with "
+     "lift-off: the implicit damper solve and the tire lift-off of one control step for every row (see the "
+     "C source's header); writes taus, fls, power and lift (and Y of rows with lift-off) in place."},
     {"filter_add", filter_add, METH_VARARGS,
      "filter_add(Zf, Y, cols, ptr, rows, vals): Y[:, cols[c]] += Zf[:, rows[ptr[c]:ptr[c+1]]] @ "
      "vals[ptr[c]:ptr[c+1]] for every c, in place (the sparse part of the fused product)."},
+    {"post", post, METH_VARARGS,
+     "post(out, obs, met, c_app, power, ep, acc_w, acc_t, acc_p, K, nm, nl, i_iso, i_rot) -> rows not finite: "
+     "observation, reward and episode metrics of every row after a batch step (see the C source)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_damper",
-                                    "Compiled per-vehicle damper solve of torsioride_env.envs.core.", -1,
+                                    "Compiled kernels of the batched ride step (torsioride_env.envs.core).", -1,
                                     methods};
 
 PyMODINIT_FUNC PyInit__damper(void) { return PyModule_Create(&module); }

@@ -311,6 +311,8 @@ class RideCore:
         self.ct_min_l = self.ct_min.tolist()
         self.unit_slope_l = self.unit_slope.tolist()
         self.G_neg = -self.sub_list[0].G
+        self.post_K = np.concatenate([self.inv_scale, self.ct_min, self.unit_slope, self.w_comfort,
+                                      [self.inv_nl, self.a8_factor, OBS_CLIP]])
 
     # ------------------------------------------------------------------ fused control step
     def _build_fused(self):
@@ -408,11 +410,29 @@ class RideCore:
             rows += r.tolist()
             vals += Af[r, c].tolist()
             ptr.append(len(rows))
-        Hs = np.ascontiguousarray(np.vstack(Hc[1:]) if g > 1 else np.zeros((0, nb)))  # for the kernel
+        # the compiled kernel also applies the tire lift-off inside the fused step: the lift-off
+        # force fl_i (4, at the start of internal step i, eq. 19) enters like the damper torques,
+        # through Gl: HL[j][i] maps fl_i to r_j (i <= j: the same step's force acts over the step),
+        # CL[j][i] fl_i to F_j (i < j), CLx fl_i to x_g and the outputs (the last one's f_lift input)
+        Gl = sb.GlT.T  # (ns, 4)
+        HL = [[((bro @ (Phi - np.eye(ns)) @ P[j - 1 - i] @ Gl) / h).T for i in range(j)] + [(bro @ Gl / h).T]
+              for j in range(g)]
+        CL = [[(Ct @ P[j - 1 - i] @ Gl).T for i in range(j)] for j in range(g)]
+        CLx = np.zeros((4 * g, A.shape[1]))
+        for i in range(g):
+            Xl = (P[g - 1 - i] @ Gl).T  # (4, ns)
+            CLx[4 * i:4 * (i + 1), :ns] = Xl
+            CLx[4 * i:4 * (i + 1), o0:] = Xl @ Ox
+        CLx[4 * (g - 1):, o0:] += O[ns + 8 + nb:]  # f_lift input of the outputs
+        stack = lambda blocks, w: np.ascontiguousarray(np.vstack(blocks) if blocks else np.zeros((0, w)))  # noqa: E731
         self.fused = dict(A=np.ascontiguousarray(A), Ad=np.ascontiguousarray(A[:nd]), n_dense=nd,
                           sparse=(cols.astype(np.int64), np.array(ptr, dtype=np.int64),
                                   np.array(rows, dtype=np.int64), np.array(vals)),
-                          Hc=Hc, Hs=Hs, C=np.ascontiguousarray(C), n_in=n_in, n_out=n_out)
+                          Hc=Hc, C=np.ascontiguousarray(C), n_in=n_in, n_out=n_out,
+                          kern=(stack([m for j in range(1, g) for m in H[j]], nb),
+                                stack([m for j in range(g) for m in HL[j]], nb),
+                                stack([m for j in range(1, g) for m in CU[j]], 4),
+                                stack([m for j in range(1, g) for m in CL[j]], 4), np.ascontiguousarray(CLx)))
 
     # ------------------------------------------------------------------ outputs
     def _build_outputs(self):
@@ -501,6 +521,7 @@ class RideCore:
         self.i_iso0 = self.i_wu[0]
         assert self.i_wu == list(range(self.i_iso0, self.i_iso0 + 10))
         self.inv_scale_l = self.inv_scale.tolist()
+        assert self.i_rotc == list(range(self.i_rotc[0], self.i_rotc[0] + self.nl))  # (post reads a run)
         self.obs_hi32 = np.array([OBS_CLIP] * self.n_meas + [1.0] * self.nl, dtype=np.float32)
         self.obs_lo32 = -self.obs_hi32
         self.n_obs = len(names)
@@ -770,12 +791,10 @@ class RideCore:
         x, out, power, lift = self._advance_fused(Z, dC, c_bars, Winv, wk)
         if lift is None:
             return x, out, power, wk["no_lift"]
-        if lift.any():  # a tire lifts off: those vehicles take the internal steps one by one
+        if Winv is not None and lift.any():  # numpy path: vehicles with lift-off take the internal steps one by one
             rows = np.nonzero(lift)[0]
             rr = rows if len(rows) > 1 else np.repeat(rows, 2)  # >= 2 rows: same BLAS kernel
-            if Winv is None:  # LAPACK inverses of these rows (as for small batches without the kernel)
-                Wr = _inv(self.G_neg[None] * dC[rr][:, None, :] + self.eye_nb)
-            elif isinstance(Winv, _BatchLU):
+            if isinstance(Winv, _BatchLU):
                 Wr = Winv.inverse_rows(rr)
             else:  # (R, nb, nb) or one (1, nb, nb) matrix (broadcast)
                 Wr = Winv[rr] if Winv.shape[0] > 1 else Winv
@@ -798,7 +817,8 @@ class RideCore:
             Z = np.zeros((R, self.zc_x + self.ns))  # [inputs (16 S) | 1 | x (ns)]
             Z[:, self.zc_x - 1] = 1.0  # the constant input of the fused product (static tire loads)
             wk = dict(Z=Z, Y=np.zeros((R, ncol)), taus=np.zeros((R, self.g * nb)), no_lift=no_lift,
-                      power=np.zeros(R), c_bars=np.zeros((R, nb)), dC=np.zeros((R, nb)))
+                      power=np.zeros(R), c_bars=np.zeros((R, nb)), dC=np.zeros((R, nb)), lf=np.zeros(R),
+                      fls=np.zeros((R, 4 * self.g)))
             if R >= GJ_MIN_ROWS and not self.kernel:
                 wk.update(M=np.zeros((nb, nb, R)), T=np.zeros((nb, nb, R)))
             wk["single"] = key == -1
@@ -848,9 +868,13 @@ class RideCore:
         else:
             np.matmul(Z, fz["A"], out=Y)
         taus = wk["taus"]
-        if Winv is None:  # compiled kernel: the torques and the mean dissipated power of every row
-            power = wk["power"]
-            _damper.solve(Y[:, ns:ns + g * nb], fz["Hs"], self.G_neg, dC, c_bars, taus, power, g)
+        f0 = ns + g * nb
+        o0 = f0 + 4 * g
+        lift = None
+        if Winv is None:  # compiled kernel: torques, lift-off, mean dissipated power of every row
+            power, lf = wk["power"], wk["lf"]
+            if _damper.solve(Y, ns, f0, *fz["kern"], self.G_neg, dC, c_bars, taus, wk["fls"], power, lf, g):
+                lift = lf > 0.0
             power = power.copy()
         else:
             Hc = fz["Hc"]
@@ -877,10 +901,9 @@ class RideCore:
             _dgemm(1.0, fz["C"].T, taus.T, beta=1.0, c=Y.T, overwrite_c=True)
         else:
             Y += taus @ fz["C"]
-        f0 = ns + g * nb
-        o0 = f0 + 4 * g
-        Fv = Y[:, f0:o0]  # total vertical tire forces at the start of each internal step
-        lift = (Fv < 0.0).any(axis=1) if Fv.min() < 0.0 else None  # rows with lift-off are redone
+        if Winv is not None:  # numpy: rows with lift-off are redone step by step (_physics)
+            Fv = Y[:, f0:o0]  # total vertical tire forces at the start of each internal step
+            lift = (Fv < 0.0).any(axis=1) if Fv.min() < 0.0 else None
         return Y[:, :ns], Y[:, o0:], power, lift
 
     def _advance_steps(self, x, WW, dC, Winv):
@@ -1030,6 +1053,26 @@ class RideCore:
                 "episode_time": ep * cfg.control_period, "bar_rot": np.array(rot), "ct_applied": c_app.copy(),
                 "seat_acc": np.array([o[i] for i in self.i_acc])}
         return obs, reward, info
+
+    def post(self, out, st: BatchState, si: dict):
+        """Observation (R, n_obs) and metrics (R, 16) of every row after :meth:`advance` (with the
+        default reward weights only; the compiled kernel, see ``post`` in _damper.c): updates the
+        episode sums as :meth:`reward_and_metrics` does.  ``met`` columns: comfort reward, rms
+        (weighted x y z roll pitch, unweighted x y z roll pitch), a_v, A8, travel rms, mean damper
+        power, this step's mean-square travel.  Raises on a non-finite output."""
+        R = out.shape[0]
+        obs = np.empty((R, self.n_obs), dtype=np.float32)
+        met = np.empty((R, 16))
+        if _damper.post(out, obs, met, st.c_app, si["power"], st.ep, st.acc_w, st.acc_travel, st.acc_power,
+                        self.post_K, self.n_meas, self.nl, self.i_iso0, self.i_rotc[0]):
+            self._non_finite(out, st)
+        return obs, met
+
+    @property
+    def post_ok(self) -> bool:
+        """:meth:`post` applies (compiled kernel, default reward weights)."""
+        cfg = self.cfg
+        return self.kernel and not (cfg.w_rot or cfg.w_travel or cfg.w_rate)
 
     def _zeros(self, R):
         z = np.zeros(R)

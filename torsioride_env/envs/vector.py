@@ -8,6 +8,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .core import RideConfig
+from ..model import SEAT_OUTPUTS
 from ._common import get_core, info_arrays, make_spaces, with_masks
 from .torsioride import check_spec_steps
 
@@ -120,6 +121,8 @@ class TorsioRideVectorEnv(VectorEnv):
         core, st = self.core, self._st
         N = self.num_envs
         actions = np.asarray(actions, dtype=np.float32).reshape(N, core.nl)
+        if core.post_ok and not self._autoreset.any():  # the usual step: every vehicle, compiled bookkeeping
+            return self._step_all(actions)
         reset_rows = np.nonzero(self._autoreset)[0]
         step_rows = np.nonzero(~self._autoreset)[0]
         reward = np.zeros(N)
@@ -161,5 +164,26 @@ class TorsioRideVectorEnv(VectorEnv):
         truncated[reset_rows] = False
         self._autoreset = terminated | truncated
         return obs, reward, terminated, truncated, info
+
+    def _step_all(self, actions):
+        """Every vehicle steps (no autoreset due): the core's compiled ``post`` computes the
+        observation, reward and metrics in one pass (the same arithmetic as the general path)."""
+        core, st = self.core, self._st
+        N = self.num_envs
+        out, si = core.advance(st, actions if N > 1 else np.vstack([actions, actions]), check=False)
+        obs, met = core.post(out, st, si)
+        z = np.zeros(N)
+        info = {"reward_comfort": met[:N, 0], "reward_rot": z, "reward_travel": z.copy(), "reward_rate": z.copy(),
+                "rms_weighted": {a: met[:N, 1 + i] for i, a in enumerate(SEAT_OUTPUTS)},
+                "rms_unweighted": {a: met[:N, 6 + i] for i, a in enumerate(SEAT_OUTPUTS)},
+                "a_v": met[:N, 11], "A8": met[:N, 12], "damper_power": si["power"][:N],
+                "mean_damper_power": met[:N, 14], "travel_rms": met[:N, 13], "lift_off": si["lift"][:N].copy(),
+                "episode_time": st.ep[:N] * core.cfg.control_period, "bar_rot": out[:N, core.i_rotc],
+                "ct_applied": st.c_app[:N].copy(), "seat_acc": out[:N, core.i_acc]}
+        self._si = None
+        terminated = np.zeros(N, dtype=bool)
+        truncated = st.ep[:N] >= self.max_episode_steps
+        self._autoreset = terminated | truncated
+        return obs[:N], met[:N, 0].copy(), terminated, truncated, with_masks(info, self._ones)
 
     _si = None
