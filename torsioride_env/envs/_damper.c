@@ -28,7 +28,7 @@
        for Hl); Gneg (nb, nb); dC, cbars (R, nb) read; taus (R, g nb), fls (R, 4 g), power (R,),
        lift (R,) written.
 
-   filter_add, post: see below.
+   filter_add, post, act: see below.
 */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -457,6 +457,75 @@ done:
     return res;
 }
 
+
+/* act(action, c_app, K, a, c_end, c_bars, dC, nl): the action map and the actuator lag of every row
+   (RideCore.advance; the same arithmetic, in the same order, as its Python-float and numpy paths):
+       a = clip(action, -1, 1);  c = max((a - a_passive) a_slope + ct_nom, ct_min)
+       lag (lag_end > 0): d = c_app - c;  c_phys = d lag_mean + c;  c_end = d lag_end + c
+       else: c_phys = c_end = c;   c_bars = c_phys on both bars of each link;  dC = c_bars - ct_min
+   K = [a_passive, a_slope, ct_nom, ct_min (nl each), lag_mean, lag_end]; action float32 (R, nl),
+   c_app (R, nl) read; a, c_end (R, nl), c_bars, dC (R, 2 nl) written (float64). */
+static PyObject *act(PyObject *self, PyObject *args)
+{
+    PyObject *oa, *oc, *oK, *oao, *oce, *ocb, *od;
+    int nl;
+    if (!PyArg_ParseTuple(args, "OOOOOOOi", &oa, &oc, &oK, &oao, &oce, &ocb, &od, &nl))
+        return NULL;
+    mat c = {0}, K = {0}, ao = {0}, ce = {0}, cb = {0}, d = {0};
+    Py_buffer ab = {0};
+    PyObject *res = NULL;
+    if (!get_mat(oc, &c, 0, "c_app") || !get_mat(oK, &K, 0, "K") || !get_mat(oao, &ao, 1, "a")
+        || !get_mat(oce, &ce, 1, "c_end") || !get_mat(ocb, &cb, 1, "c_bars") || !get_mat(od, &d, 1, "dC"))
+        goto done;
+    if (PyObject_GetBuffer(oa, &ab, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        goto done;
+    const char *f = ab.format ? ab.format : "B";
+    if (*f == '<' || *f == '=' || *f == '@')
+        f++;
+    const Py_ssize_t R = c.rows;
+    int ok = strcmp(f, "f") == 0 && ab.itemsize == 4 && ab.ndim == 2 && ab.shape[0] == R && ab.shape[1] == nl
+             && nl >= 1 && c.cols == nl && K.b.ndim == 1 && K.cols == 4 * nl + 2 && ao.rows == R && ao.cols == nl
+             && ce.rows == R && ce.cols == nl && cb.rows == R && cb.cols == 2 * nl && d.rows == R
+             && d.cols == 2 * nl;
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "_damper.act: inconsistent shapes (action must be float32 (R, nl))");
+        goto done;
+    }
+    const double *ap = K.p, *sl = K.p + nl, *cn = K.p + 2 * nl, *cm = K.p + 3 * nl;
+    const double lm = K.p[4 * nl], le = K.p[4 * nl + 1];
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < R; i++) {
+        const float *av = (const float *)ab.buf + i * nl;
+        const double *c0 = c.p + i * c.ld;
+        double *a_ = (double *)ao.p + i * ao.ld, *e_ = (double *)ce.p + i * ce.ld;
+        double *b_ = (double *)cb.p + i * cb.ld, *d_ = (double *)d.p + i * d.ld;
+        for (int l = 0; l < nl; l++) {
+            double v = (double)av[l];
+            v = v < -1.0 ? -1.0 : (v > 1.0 ? 1.0 : v);
+            a_[l] = v;
+            double cc = (v - ap[l]) * sl[l] + cn[l];
+            if (cc < cm[l])
+                cc = cm[l];
+            double cp = cc, cend = cc;
+            if (le != 0.0) {
+                const double dl = c0[l] - cc;
+                cp = dl * lm + cc;
+                cend = dl * le + cc;
+            }
+            e_[l] = cend;
+            b_[2 * l] = b_[2 * l + 1] = cp;
+            d_[2 * l] = d_[2 * l + 1] = cp - cm[l];
+        }
+    }
+    Py_END_ALLOW_THREADS
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    release(&c); release(&K); release(&ao); release(&ce); release(&cb); release(&d);
+    if (ab.obj) PyBuffer_Release(&ab);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"solve", solve, METH_VARARGS,
      "solve(Y, r0, f0, Ht, Hl, Ft, Fl, CL, Gneg, dC, cbars, taus, fls, power, lift, g) -> number of rows with "
@@ -468,6 +537,9 @@ static PyMethodDef methods[] = {
     {"post", post, METH_VARARGS,
      "post(out, obs, met, c_app, power, ep, acc_w, acc_t, acc_p, K, nm, nl, i_iso, i_rot) -> rows not finite: "
      "observation, reward and episode metrics of every row after a batch step (see the C source)."},
+    {"act", act, METH_VARARGS,
+     "act(action, c_app, K, a, c_end, c_bars, dC, nl): action map and actuator lag of every row (see the C "
+     "source)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_damper",

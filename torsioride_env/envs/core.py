@@ -311,6 +311,8 @@ class RideCore:
         self.ct_min_l = self.ct_min.tolist()
         self.unit_slope_l = self.unit_slope.tolist()
         self.G_neg = -self.sub_list[0].G
+        self.act_K = np.concatenate([self.a_passive64, self.a_slope, self.ct_nom, self.ct_min,
+                                     [self.lag_mean, self.lag_end]])
         self.post_K = np.concatenate([self.inv_scale, self.ct_min, self.unit_slope, self.w_comfort,
                                       [self.inv_nl, self.a8_factor, OBS_CLIP]])
 
@@ -723,6 +725,14 @@ class RideCore:
             c_bars, dC = arr[:, :nb], arr[:, nb:2 * nb]
             a, c_end = arr[:, 2 * nb:2 * nb + nl], arr[:, 2 * nb + nl:]
             if int(st.k[0]) >= self.n_control:
+                self._overrun()
+        elif self.kernel and action.dtype == np.float32:  # compiled: the same arithmetic, one pass
+            R = action.shape[0]
+            wk = self._work(st, R)
+            a, c_end = np.empty((R, self.nl)), np.empty((R, self.nl))
+            c_bars, dC = wk["c_bars"], wk["dC"]
+            _damper.act(action, st.c_app, self.act_K, a, c_end, c_bars, dC, self.nl)
+            if st.k.max() >= self.n_control:
                 self._overrun()
         else:
             a = np.maximum(action, -1.0, dtype=np.float64)
