@@ -69,6 +69,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.seconds <= 0:
         ap.error("--repeat must be >= 1 and --seconds > 0")
+    from torsioride_env.envs.core import HAVE_KERNEL
+
+    print(f"compiled kernel (torsioride_env/envs/_damper.c): {'built' if HAVE_KERNEL else 'NOT built (numpy path)'}")
     cart = gym.make("CartPole-v1")
     env = gym.make("TorsioRide-v0", axle=args.axle)
     cart_runs, single_runs = [], []
@@ -101,7 +104,7 @@ def main(argv=None):
               f"make+reset+timing {time.perf_counter() - t0:.1f} s)")
         venv.close()
         del venv
-    res = {"cartpole_sps": cart_sps, "single_sps": single, "batched_sps": batched}
+    res = {"cartpole_sps": cart_sps, "single_sps": single, "batched_sps": batched, "kernel": HAVE_KERNEL}
     ok6 = single >= 0.1 * cart_sps and batched["1024"] >= 30 * single
     print(f"acceptance 6 (single >= 0.1 CartPole, N=1024 >= 30 single): {'PASS' if ok6 else 'FAIL'}")
     if args.json:

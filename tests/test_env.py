@@ -211,9 +211,11 @@ def test_single_matches_vector_all_info(weights, obs_mode):
                     np.testing.assert_array_equal(vi[k][i], v, err_msg=k)
 
 
-def test_large_batch_matches_single_to_rounding():
-    """From GJ_MIN_ROWS rows the batch solves the damper equations by a vectorised LU (and BLAS
-    picks other kernels): same trajectories as single environments to rounding, lift-off included."""
+def test_large_batch_matches_single():
+    """A batch of 70 vehicles (over GJ_MIN_ROWS; BLAS runs matrix-matrix kernels on all of them)
+    against single environments, tire lift-off included: with the compiled kernel bit for bit, as
+    for small batches (every row goes through the same per-row arithmetic); without it (numpy
+    path: an LU vectorised over the batch for the damper solve) to rounding."""
     from torsioride_env.envs import core as C
 
     N = C.GJ_MIN_ROWS + 6
@@ -225,6 +227,7 @@ def test_large_batch_matches_single_to_rounding():
     envs = {i: gym.make("TorsioRide-v0", max_episode_steps=40, **kw) for i in check}
     for i, e in envs.items():
         e.reset(seed=100 + i)
+    exact = venv.unwrapped.core.kernel
     rng = np.random.default_rng(2)
     n_lift = 0
     for _ in range(35):
@@ -233,10 +236,15 @@ def test_large_batch_matches_single_to_rounding():
         n_lift += int(np.sum(vi["lift_off"]))
         for i, e in envs.items():
             o, r, _, _, info = e.step(acts[i])
-            np.testing.assert_allclose(vo[i], o, rtol=1e-5, atol=1e-6)
-            assert abs(vr[i] - r) <= 1e-9 * max(1.0, abs(r))
-            assert abs(vi["rms_weighted"]["y"][i] - info["rms_weighted"]["y"]) <= 1e-9 * info["rms_weighted"]["y"]
-    assert n_lift > 0  # the step-by-step lift-off path ran inside the large batch
+            if exact:
+                np.testing.assert_array_equal(vo[i], o)
+                assert vr[i] == r and vi["rms_weighted"]["y"][i] == info["rms_weighted"]["y"]
+                assert vi["mean_damper_power"][i] == info["mean_damper_power"]
+            else:
+                np.testing.assert_allclose(vo[i], o, rtol=1e-5, atol=1e-6)
+                assert abs(vr[i] - r) <= 1e-9 * max(1.0, abs(r))
+                assert abs(vi["rms_weighted"]["y"][i] - info["rms_weighted"]["y"]) <= 1e-9 * info["rms_weighted"]["y"]
+    assert n_lift > 0  # lift-off inside the large batch
 
 
 def test_batched_lu_matches_lapack():

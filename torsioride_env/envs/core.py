@@ -193,8 +193,8 @@ class BatchState:
 
     x: np.ndarray
     W: np.ndarray  # terrain samples (rows, T, 8)
-    U: np.ndarray  # per control step: held and start-of-step inputs of its internal steps (K, rows, 2S 8),
-    # time-major, so that a step of a batch reads one contiguous block
+    U: np.ndarray  # per control step: its g + 1 terrain samples (K, rows, 8 (g + 1)), time-major, so
+    # that a step of a batch reads one contiguous block
     k: np.ndarray  # control steps since the start of the record (pre-roll included)
     ep: np.ndarray  # control steps since the episode start
     c_app: np.ndarray  # applied damping per link (N m s/rad), lag state
@@ -281,7 +281,11 @@ class RideCore:
                                 np.ascontiguousarray(dd.Gl.T), np.ascontiguousarray((bro @ dd.Gl / h).T))
         self.sub_list = [self.subs[f] for f in fr]
         self.F0 = d.F0.copy()
-        self.zc_x = 16 * self.S + 1  # first column of the state in the work array Z (see _work)
+        # the terrain inputs of a control step are its g + 1 samples (8 channels each, sample-major);
+        # the held and start-of-step inputs of the internal steps are L @ samples, folded into the
+        # matrices (_fold)
+        self.nu = 8 * (g + 1)
+        self.zc_x = self.nu + 1  # first column of the state in the work array Z (see _work)
         # output matrix at a control instant: [x, w_held, tau (nb), f_lift (4)] -> outputs
         self._build_outputs()
         self._build_fused()
@@ -397,12 +401,12 @@ class RideCore:
         bias = np.zeros((1, A.shape[1]))
         bias[0, ns + g * nb:ns + g * nb + 4 * g] = np.tile(self.F0, g)
         A = np.vstack([A, bias])
-        # rows in the order of the work array Z = [inputs (16 g) | 1 | x (ns)] (see _work)
-        A = A[np.r_[ns:n_in + 1, 0:ns]]
+        # rows in the order of the work array Z = [terrain samples | 1 | x (ns)] (see _work)
+        A = np.vstack([self._fold(A[ns:n_in]), A[n_in:], A[:ns]])
         # The ISO filter states (the last nf of x) feed only the filter states and the filter
         # outputs, block-diagonally per axis (~4 % of that block is non-zero): with the kernel the
         # product is a dense one over the other rows plus this sparse part (filter_add).
-        nd = 16 * g + 1 + 2 * self.model.n
+        nd = self.nu + 1 + 2 * self.model.n
         Af = A[nd:]
         assert not Af[:, :2 * self.model.n].any()  # the filters never feed the vehicle
         cols = np.nonzero(Af.any(axis=0))[0]
@@ -539,7 +543,7 @@ class RideCore:
         R = max(rows, 2)
         return BatchState(
             x=np.zeros((R, self.ns)), W=np.zeros((R, self.n_record, 8)),
-            U=np.zeros((self.n_control, R, 16 * self.S)), k=np.zeros(R, dtype=np.int64),
+            U=np.zeros((self.n_control, R, self.nu)), k=np.zeros(R, dtype=np.int64),
             ep=np.zeros(R, dtype=np.int64), c_app=np.tile(self.ct_nom, (R, 1)),
             a_prev=np.tile(self.a_passive.astype(np.float64), (R, 1)), acc_w=np.zeros((R, 10)),
             acc_travel=np.zeros(R), acc_power=np.zeros(R), seed=[None] * R,
@@ -596,7 +600,7 @@ class RideCore:
             st.seed[r] = sd
             # inputs of every internal step of every control step, computed once per episode
             win = np.lib.stride_tricks.sliding_window_view(st.W[r], self.g + 1, axis=0)[::self.g]  # (K, 8, g+1)
-            st.U[:, r] = np.matmul(self.L[None], np.swapaxes(win, 1, 2)).reshape(len(win), -1)
+            st.U[:, r] = np.swapaxes(win, 1, 2).reshape(len(win), -1)
         for r in rows:  # static equilibrium on the terrain under the vehicle
             st.x[r] = quasi_static_state(self.d, st.W[r, 0])
         st.k[rows] = 0
@@ -662,7 +666,8 @@ class RideCore:
                 A[rn:rn + 8, c:c + 4] = Dt.T
                 for m in range(i + 1, n_int):
                     A[rh:rh + 8, ns + 4 * m:ns + 4 * m + 4] = (Ct @ P[m - 1 - i] @ Gw).T
-            mats[B] = np.ascontiguousarray(A)
+            mats[B] = np.ascontiguousarray(np.vstack([A[:ns]] + [self._fold(A[ns + 16 * S * k:ns + 16 * S * (k + 1)])
+                                                                 for k in range(B)]))
         self.pre = mats
         self.negF0_pre = {B: -np.tile(self.F0, g * B) for B in mats}
 
@@ -763,7 +768,7 @@ class RideCore:
             Z[:, zx:] = st.x
             st.x = Z[:, zx:]
         # terrain inputs of this control step: held, then start-of-step values of each internal step
-        nu = 16 * self.S
+        nu = self.nu
         if single:
             Z[:, :nu] = st.U[st.k[0], st.wrow[0]]
         else:
@@ -793,7 +798,7 @@ class RideCore:
     def _physics(self, Z, dC, c_bars, wk):
         """The internal steps of one control period for the rows of Z = [inputs, 1, x] (pure)."""
         x0 = Z[:, self.zc_x:]
-        WW = Z[:, :16 * self.S].reshape(-1, 2 * self.S, 8)
+        WW = self._held(Z[:, :self.nu])
         if self.fused is None:
             return self._advance_steps(x0, WW, dC, self._implicit_inverse(dC, wk))
         # (I - G dC)^-1 per vehicle: this control step's damper solve (in the kernel: per row, in C)
@@ -813,6 +818,18 @@ class RideCore:
             x[rows], out[rows], power[rows], lift[rows] = xs[:n], outs[:n], ps[:n], ls[:n]
         return x, out, power, lift
 
+    def _fold(self, A_in: np.ndarray) -> np.ndarray:
+        """Rows of a matrix acting on the held and start-of-step inputs of the internal steps of one
+        control step ((2S 8, ncol), input-major) -> rows acting on its g + 1 terrain samples
+        ((g + 1) 8, ncol): the inputs are L @ samples per channel."""
+        A3 = A_in.reshape(2 * self.S, 8, -1)
+        return np.einsum("ms,mcn->scn", self.L, A3).reshape(8 * (self.g + 1), -1)
+
+    def _held(self, samples: np.ndarray) -> np.ndarray:
+        """(R, 8 (g + 1)) terrain samples of a control step -> (R, 2S, 8) held and start-of-step
+        inputs of its internal steps (the step-by-step path)."""
+        return np.matmul(self.L, samples.reshape(-1, self.g + 1, 8))
+
     def _work(self, st: BatchState, key: int) -> dict:
         """Work arrays of a batch of ``key`` rows (-1: a single vehicle's two rows), kept with the
         batch state (a 1 MB temporary per step costs more in page faults than its arithmetic)."""
@@ -824,7 +841,7 @@ class RideCore:
             nb = self.nb
             no_lift = np.zeros(R, dtype=bool)
             no_lift.flags.writeable = False
-            Z = np.zeros((R, self.zc_x + self.ns))  # [inputs (16 S) | 1 | x (ns)]
+            Z = np.zeros((R, self.zc_x + self.ns))  # [terrain samples (8 (g + 1)) | 1 | x (ns)]
             Z[:, self.zc_x - 1] = 1.0  # the constant input of the fused product (static tire loads)
             wk = dict(Z=Z, Y=np.zeros((R, ncol)), taus=np.zeros((R, self.g * nb)), no_lift=no_lift,
                       power=np.zeros(R), c_bars=np.zeros((R, nb)), dC=np.zeros((R, nb)), lf=np.zeros(R),
