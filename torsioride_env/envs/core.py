@@ -798,9 +798,8 @@ class RideCore:
     def _physics(self, Z, dC, c_bars, wk):
         """The internal steps of one control period for the rows of Z = [inputs, 1, x] (pure)."""
         x0 = Z[:, self.zc_x:]
-        WW = self._held(Z[:, :self.nu])
         if self.fused is None:
-            return self._advance_steps(x0, WW, dC, self._implicit_inverse(dC, wk))
+            return self._advance_steps(x0, self._held(Z[:, :self.nu]), dC, self._implicit_inverse(dC, wk))
         # (I - G dC)^-1 per vehicle: this control step's damper solve (in the kernel: per row, in C)
         Winv = None if self.kernel else self._implicit_inverse(dC, wk)
         x, out, power, lift = self._advance_fused(Z, dC, c_bars, Winv, wk)
@@ -813,7 +812,7 @@ class RideCore:
                 Wr = Winv.inverse_rows(rr)
             else:  # (R, nb, nb) or one (1, nb, nb) matrix (broadcast)
                 Wr = Winv[rr] if Winv.shape[0] > 1 else Winv
-            xs, outs, ps, ls = self._advance_steps(x0[rr], WW[rr], dC[rr], Wr)
+            xs, outs, ps, ls = self._advance_steps(x0[rr], self._held(Z[rr, :self.nu]), dC[rr], Wr)
             n = len(rows)
             x[rows], out[rows], power[rows], lift[rows] = xs[:n], outs[:n], ps[:n], ls[:n]
         return x, out, power, lift
