@@ -1,6 +1,6 @@
 """Control steps per second of TorsioRide-v0 (single and batched) and of CartPole-v1, same run.
 
-    python benchmarks/throughput.py [--json PATH] [--seconds S] [--repeat K] [--axle both]
+    python benchmarks/throughput.py [--json PATH] [--seconds S] [--repeat K] [--axle both] [--numpy]
 
 Single environments are created with ``gym.make`` (TimeLimit, order enforcing and passive checker
 wrappers, like CartPole-v1) and stepped with a fixed action (seeded; the step's cost does not depend
@@ -66,14 +66,20 @@ def main(argv=None):
     ap.add_argument("--seconds", type=float, default=2.0, help="timing duration of one window (s)")
     ap.add_argument("--repeat", type=int, default=3, help="windows per figure; the best is reported")
     ap.add_argument("--axle", default="both")
+    ap.add_argument("--numpy", action="store_true",
+                    help="run the numpy implementation instead of the compiled kernel (for comparison)")
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.seconds <= 0:
         ap.error("--repeat must be >= 1 and --seconds > 0")
-    from torsioride_env.envs.core import HAVE_KERNEL
+    from torsioride_env.envs.core import HAVE_KERNEL, RideCore
 
-    print(f"compiled kernel (torsioride_env/envs/_damper.c): {'built' if HAVE_KERNEL else 'NOT built (numpy path)'}")
+    kernel = HAVE_KERNEL and not args.numpy
+    print(f"compiled kernel (torsioride_env/envs/_damper.c): {'built' if HAVE_KERNEL else 'NOT built'}; "
+          f"running the {'kernel' if kernel else 'numpy'} path")
     cart = gym.make("CartPole-v1")
     env = gym.make("TorsioRide-v0", axle=args.axle)
+    if not kernel:
+        env.unwrapped.core = RideCore(env.unwrapped.config, kernel=False)
     cart_runs, single_runs = [], []
     for k, e in enumerate((cart, env)):
         e.reset(seed=0)
@@ -89,6 +95,8 @@ def main(argv=None):
     for n in (1, 64, 1024):
         t0 = time.perf_counter()
         venv = gym.make_vec("TorsioRide-v0", num_envs=n, vectorization_mode="vector_entry_point", axle=args.axle)
+        if not kernel:
+            venv.unwrapped.core = RideCore(venv.unwrapped.config, kernel=False)
         venv.action_space.seed(0)
         venv.reset(seed=0)
         runs, left = [], 2900  # the episode is 3000 steps: no autoreset inside the timing
@@ -104,7 +112,7 @@ def main(argv=None):
               f"make+reset+timing {time.perf_counter() - t0:.1f} s)")
         venv.close()
         del venv
-    res = {"cartpole_sps": cart_sps, "single_sps": single, "batched_sps": batched, "kernel": HAVE_KERNEL}
+    res = {"cartpole_sps": cart_sps, "single_sps": single, "batched_sps": batched, "kernel": kernel}
     ok6 = single >= 0.1 * cart_sps and batched["1024"] >= 30 * single
     print(f"acceptance 6 (single >= 0.1 CartPole, N=1024 >= 30 single): {'PASS' if ok6 else 'FAIL'}")
     if args.json:
