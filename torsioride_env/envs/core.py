@@ -4,9 +4,12 @@ Everything physical comes from the physics layer: the model (:func:`torsioride_e
 the exact ZOH matrices with the ISO filters folded into the state
 (:class:`torsioride_env.simulate.DiscreteRide`), the terrain (:func:`torsioride_env.terrain.synthesize`)
 and the ISO helpers (:mod:`torsioride_env.iso2631`).  This module only re-arranges the algebra of
-``DiscreteRide.step`` for speed (one matrix product on the concatenation ``[x, w_held, w_now]`` per
-internal step, with the bar rates and the tire forces computed in the same product); a test checks
-that it equals ``DiscreteRide.step`` to rounding.
+``DiscreteRide.step`` for speed: a whole control period (its internal steps) is one matrix product
+on ``[terrain samples of the step, 1, x]`` giving the end state, the outputs, the bar rates and the
+tire forces of every internal step without the damper torques and lift-off forces, which then
+enter through small per-vehicle corrections (:meth:`RideCore._build_fused`); a test checks that it
+equals ``DiscreteRide.step`` to rounding.  The per-vehicle part runs in the optional compiled
+kernel (``_damper.c``) or, without it, in numpy (the same scheme, to rounding).
 
 Damping.  All vehicles share matrices built with ``ct_base = Ct_min`` on every suspended torsion
 bar; the commanded damping above it, ``dC = Ct - Ct_min >= 0``, is applied implicitly with the
@@ -22,7 +25,9 @@ same hold rule as ``simulate.held_inputs``).
 Bit-exactness.  numpy computes ``x @ M`` with a matrix-vector kernel for a single row and a
 matrix-matrix kernel otherwise, which round differently; the core therefore always steps at
 least two rows (a single environment carries one dummy row), so that a vehicle's trajectory does
-not depend on the batch it is stepped in.
+not depend on the batch it is stepped in.  With the compiled kernel every other operation is per
+row, so a vehicle's numbers are the same in any batch (tested up to 70 vehicles); the numpy path
+switches to an LU vectorised over the batch from GJ_MIN_ROWS rows (equal to rounding).
 """
 
 from __future__ import annotations
@@ -325,15 +330,17 @@ class RideCore:
         """Matrices that advance a whole control period (g internal steps) in one product.
 
         The internal-step recursion is linear in (x0, inputs) apart from the damper torques tau_j
-        of the steps, which enter through the shared matrix U (= Gt of the suspended bars):
+        and the tire lift-off forces fl_j of the steps, which enter through the shared matrices
+        U (= Gt of the suspended bars) and Gl:
 
-            x_j = Phi^j x0 + sum_{i<j} Phi^(j-1-i) (Gw w_i + U tau_i)
+            x_j = Phi^j x0 + sum_{i<j} Phi^(j-1-i) (Gw w_i + U tau_i + Gl fl_i)
 
         so every quantity the step needs (end state, outputs, the implicit damper right-hand
         sides r_j, the tire forces at the start of each internal step) is a "base" part, one
-        product of [x0, w_held, w_now] with a fixed matrix, plus small corrections in the
-        tau_i (nb-dimensional).  This is the same arithmetic as the step-by-step loop
-        (:meth:`_advance_steps`, used when a tire lifts off) up to rounding."""
+        product of [terrain samples, 1, x0] with a fixed matrix, plus small corrections in the
+        tau_i (nb-dimensional) and fl_i (4).  This is the same arithmetic as the step-by-step loop
+        (:meth:`_advance_steps`; the numpy path redoes vehicles with lift-off with it, the
+        compiled kernel applies fl_i in the fused step) up to rounding."""
         g, ns, nb = self.g, self.ns, self.nb
         sb = self.sub_list[0]
         if any(x is not sb for x in self.sub_list):  # non-uniform schedule: no fused form
