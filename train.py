@@ -125,7 +125,7 @@ def train(args, argv, axle, algo, load, out: Path, resume_cfg) -> int:
 
     from agents.controllers import passive
     from agents.evaluation import add_changes, eval_seeds, format_table, run_episodes, summarise
-    from agents.sb3 import (algo_class, load_hyperparams, make_action_noise, make_sb3_vec_env,
+    from agents.sb3 import (algo_class, init_actor_output, load_hyperparams, make_action_noise, make_sb3_vec_env,
                             PolicyController, split_hyperparams)
     from agents.vec import VALID_SEED_BASE
 
@@ -156,8 +156,13 @@ def train(args, argv, axle, algo, load, out: Path, resume_cfg) -> int:
     torch.set_num_threads(max(1, args.threads))
     set_random_seed(seed)
     action_param = run.get("action_param", "affine") or "affine"
-    train_env = make_sb3_vec_env(env_kwargs, n_envs, "train", seed=seed, action_param=action_param)
-    eval_env = make_sb3_vec_env(env_kwargs, n_eval, "fixed", seed_base=VALID_SEED_BASE, action_param=action_param)
+    residual_span = run.get("residual_span")  # None: agents.sb3.RESIDUAL_SPAN
+    if residual_span is not None:
+        residual_span = float(residual_span)
+    train_env = make_sb3_vec_env(env_kwargs, n_envs, "train", seed=seed, action_param=action_param,
+                                 residual_span=residual_span)
+    eval_env = make_sb3_vec_env(env_kwargs, n_eval, "fixed", seed_base=VALID_SEED_BASE, action_param=action_param,
+                                residual_span=residual_span)
     gamma = float(algo_kw.get("gamma", 0.99))
     src = Path(args.resume) if resume_cfg is not None else out
     if resume_cfg is not None and (src / "vecnormalize.pkl").exists() and norm_kw:
@@ -186,6 +191,9 @@ def train(args, argv, axle, algo, load, out: Path, resume_cfg) -> int:
         kw = make_action_noise(algo_kw, int(np.prod(train_env.action_space.shape)))
         policy = kw.pop("policy", "MlpPolicy")
         model = cls(policy, train_env, seed=seed, verbose=0, device="cpu", tensorboard_log=tb, **kw)
+        if run.get("zero_mean_init") or run.get("init_log_std") is not None:
+            init_actor_output(model, zero_mean=bool(run.get("zero_mean_init")),
+                              log_std=None if run.get("init_log_std") is None else float(run["init_log_std"]))
 
     cmd = " ".join(shlex.quote(a) for a in [sys.executable, "train.py", *argv])
     import gymnasium
@@ -195,7 +203,7 @@ def train(args, argv, axle, algo, load, out: Path, resume_cfg) -> int:
         "algo": algo, "axle": axle, "load": load, "env_id": "TorsioRide-v0", "env_kwargs": env_kwargs,
         "hyperparams": hp_raw, "hyperparams_file": hp_file, "n_envs": n_envs, "seed": seed,
         "timesteps": timesteps, "eval_freq": eval_freq, "frame_stack": frame_stack, "n_eval_episodes": n_eval,
-        "action_param": action_param,
+        "action_param": action_param, **({} if residual_span is None else {"residual_span": residual_span}),
         "seeds": {"train": "< 10000 (drawn from the run seed)", "validation": f"{VALID_SEED_BASE} + k",
                   "evaluation": "10000 + k"},
         "command": cmd, "cwd": os.getcwd(),

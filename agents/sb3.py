@@ -37,12 +37,84 @@ class AgentError(Exception):
 
 
 def algo_class(algo: str):
-    from stable_baselines3 import PPO, SAC, TD3
+    from stable_baselines3 import PPO, TD3
 
     try:
-        return {"sac": SAC, "td3": TD3, "ppo": PPO}[algo]
+        return {"sac": sac_class(), "td3": TD3, "ppo": PPO}[algo]
     except KeyError:
         raise AgentError(f"unknown algorithm {algo!r}; choose from {', '.join(ALGOS)}") from None
+
+
+_SAC = None
+
+
+def sac_class():
+    """SB3's SAC with two optional knobs on the actor's learning rate (defaults: plain SAC).
+
+    * ``actor_lr_scale``: the actor (and entropy-coefficient) learning rate is this times the
+      critic's (``learning_rate``);
+    * ``actor_delay``: no actor or entropy-coefficient step during the first ``actor_delay``
+      gradient steps (critic warm-up on the data of the initial policy).
+
+    The algorithm is SAC (same losses, same updates); only the step sizes differ.  Models saved
+    by plain SAC load with the defaults (1.0, 0)."""
+    global _SAC
+    if _SAC is None:
+        from stable_baselines3 import SAC
+
+        class SAC_(SAC):
+            actor_lr_scale = 1.0
+            actor_delay = 0
+
+            def __init__(self, *args, actor_lr_scale: float = 1.0, actor_delay: int = 0, **kwargs):
+                self.actor_lr_scale = float(actor_lr_scale)
+                self.actor_delay = int(actor_delay)
+                super().__init__(*args, **kwargs)
+
+            def _update_learning_rate(self, optimizers):
+                super()._update_learning_rate(optimizers)
+                if self.actor_lr_scale == 1.0 and self.actor_delay == 0:
+                    return
+                scale = 0.0 if self._n_updates < self.actor_delay else self.actor_lr_scale
+                actor_side = [self.actor.optimizer]
+                if getattr(self, "ent_coef_optimizer", None) is not None:
+                    actor_side.append(self.ent_coef_optimizer)
+                for opt in optimizers:
+                    if any(opt is o for o in actor_side):
+                        for g in opt.param_groups:
+                            g["lr"] *= scale
+
+        _SAC = SAC_
+    return _SAC
+
+
+def init_actor_output(model, zero_mean: bool = False, log_std: float | None = None) -> None:
+    """Initialise a SAC/TD3 actor's output layer(s) of a new model.
+
+    ``zero_mean``: weights and bias of the mean (SAC) / action (TD3) layer set to 0, so that the
+    initial deterministic output is u = 0 (for a residual agent: its base law exactly).
+    ``log_std`` (SAC without gSDE): the log-std layer's weights set to 0 and its bias to this
+    value, i.e. a state-independent initial exploration std exp(log_std) before the tanh (SB3
+    applies ``policy_kwargs: log_std_init`` only with gSDE; without it the initial log std is
+    whatever the default layer initialisation gives, around 0)."""
+    import torch
+
+    actor = model.actor
+    with torch.no_grad():
+        if zero_mean:
+            layer = actor.mu if hasattr(actor, "mu") else actor.mu[-2]  # TD3: Sequential(..., Linear, Tanh)
+            if not isinstance(layer, torch.nn.Linear):
+                raise AgentError("zero_mean_init: cannot find the actor's output layer")
+            layer.weight.zero_()
+            layer.bias.zero_()
+            if hasattr(model, "actor_target"):
+                model.actor_target.load_state_dict(actor.state_dict())
+        if log_std is not None:
+            ls = getattr(actor, "log_std", None)
+            if not isinstance(ls, torch.nn.Linear):
+                raise AgentError("init_log_std needs a SAC actor without gSDE")
+            ls.weight.zero_()
+            ls.bias.fill_(float(log_std))
 
 
 # ----------------------------------------------------------------------------- hyperparameters
@@ -100,7 +172,7 @@ def split_hyperparams(hp: dict) -> tuple[dict, dict]:
     hp = dict(hp)
     run = {}
     for k in ("n_timesteps", "n_envs", "normalize", "env_kwargs", "eval_freq", "n_eval_episodes",
-              "eval_episode_s", "frame_stack", "action_param"):
+              "eval_episode_s", "frame_stack", "action_param", "residual_span", "zero_mean_init", "init_log_std"):
         if k in hp:
             run[k] = hp.pop(k)
     if "policy_kwargs" in hp:
@@ -138,14 +210,15 @@ def make_action_noise(hp: dict, n_actions: int) -> dict:
 
 # ----------------------------------------------------------------------------- action parametrisation
 ACTION_PARAMS = ("affine", "log_ratio", "residual:<controller>")
-RESIDUAL_SPAN = 0.5  #: residual agents: u = +-1 multiplies the base damping by ct_range[1] ** +-0.5
+RESIDUAL_SPAN = 0.5  #: residual agents (default): u = +-1 multiplies the base damping by ct_range[1] ** +-0.5
 
 
 def _ratio_to_action(r, lo, hi):
     return np.clip(-1.0 + 2.0 * (r - lo) / (hi - lo), -1.0, 1.0).astype(np.float32)
 
 
-def agent_to_env_action(u, action_param: str = "affine", ct_range=(0.1, 10.0), base_action=None):
+def agent_to_env_action(u, action_param: str = "affine", ct_range=(0.1, 10.0), base_action=None,
+                        residual_span: float = RESIDUAL_SPAN):
     """The environment action of an agent output ``u`` in [-1, 1].
 
     * ``affine``: the environment's own action (u itself).
@@ -154,8 +227,9 @@ def agent_to_env_action(u, action_param: str = "affine", ct_range=(0.1, 10.0), b
       policy (u ~ 0) thus starts at the passive suspension.
     * ``residual:<controller>`` (residual policy learning): u scales, in log space, the damping a
       classic controller commands (``base_action``, an environment action):
-      Ct = Ct_base * ct_range[1] ** (RESIDUAL_SPAN u), clipped to ct_range; u = 0 is the
-      classic law itself.
+      Ct = Ct_base * ct_range[1] ** (residual_span u), clipped to ct_range; u = 0 is the
+      classic law itself (``residual_span``: hyperparameter key of that name, default
+      RESIDUAL_SPAN = 0.5).
     An agent-side choice: the environment is unchanged."""
     u = np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0)
     if action_param == "affine":
@@ -167,16 +241,19 @@ def agent_to_env_action(u, action_param: str = "affine", ct_range=(0.1, 10.0), b
         if base_action is None:
             raise AgentError("a residual policy needs the base controller's action")
         r_base = lo + (np.asarray(base_action, np.float64) + 1.0) * 0.5 * (hi - lo)
-        return _ratio_to_action(np.clip(r_base * hi ** (RESIDUAL_SPAN * u), lo, hi), lo, hi)
+        return _ratio_to_action(np.clip(r_base * hi ** (float(residual_span) * u), lo, hi), lo, hi)
     raise AgentError(f"unknown action_param {action_param!r}; allowed: {ACTION_PARAMS}")
 
 
 class ActionMap:
     """Agent output -> environment action for one environment (binds the residual's base law)."""
 
-    def __init__(self, action_param: str, env, ct_range=(0.1, 10.0)):
+    def __init__(self, action_param: str, env, ct_range=(0.1, 10.0), residual_span: float | None = None):
         self.action_param = action_param or "affine"
         self.ct_range = tuple(ct_range)
+        self.residual_span = RESIDUAL_SPAN if residual_span is None else float(residual_span)
+        if not self.residual_span > 0:
+            raise AgentError(f"residual_span must be > 0, got {residual_span!r}")
         self.base = None
         if self.action_param.startswith("residual:"):
             from .controllers import make_controller
@@ -191,12 +268,12 @@ class ActionMap:
 
     def __call__(self, u, raw_obs):
         base = None if self.base is None else self.base(raw_obs)
-        return agent_to_env_action(u, self.action_param, self.ct_range, base)
+        return agent_to_env_action(u, self.action_param, self.ct_range, base, self.residual_span)
 
 
 # ----------------------------------------------------------------------------- environments
 def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 0, seed_base: int = 0,
-                     monitor: bool = True, action_param: str = "affine"):
+                     monitor: bool = True, action_param: str = "affine", residual_span: float | None = None):
     """Native vector env -> SB3 VecEnv (:class:`agents.vec.GymVectorToSB3`) -> VecMonitor."""
     from stable_baselines3.common.vec_env import VecMonitor
 
@@ -204,7 +281,8 @@ def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 
     from .vec import GymVectorToSB3
 
     venv = make_vec_env(n_envs, **env_kwargs)
-    amap = None if action_param == "affine" else ActionMap(action_param, venv, env_kwargs.get("ct_range", (0.1, 10.0)))
+    amap = None if action_param == "affine" else ActionMap(action_param, venv, env_kwargs.get("ct_range", (0.1, 10.0)),
+                                                           residual_span)
     v = GymVectorToSB3(venv, seed_mode=seed_mode, seed=seed, seed_base=seed_base, action_map=amap)
     return VecMonitor(v) if monitor else v
 
@@ -287,6 +365,7 @@ class PolicyController(Controller):
         self.frame_stack = int(self.config.get("frame_stack", 1) or 1)
         self._stack = None
         self.action_param = self.config.get("action_param", "affine") or "affine"
+        self.residual_span = self.config.get("residual_span")  # None (older runs): RESIDUAL_SPAN
         self._amap = None
 
     def check_env(self, env) -> None:
@@ -303,7 +382,8 @@ class PolicyController(Controller):
                 f"policy {self.model_path} does not fit this set-up: it was trained with observation {mo} and action "
                 f"{ma} (axle={trained.get('axle', '?')}, obs_mode={trained.get('obs_mode', '?')}), the environment "
                 f"(axle={_attr(u, 'axle', default='?')}) has observation {osp.shape} and action ({a_dim},)")
-        self._amap = ActionMap(self.action_param, env, self.config.get("env_kwargs", {}).get("ct_range", (0.1, 10.0)))
+        self._amap = ActionMap(self.action_param, env, self.config.get("env_kwargs", {}).get("ct_range", (0.1, 10.0)),
+                               self.residual_span)
 
     def describe(self):
         return {"name": "policy", "path": str(self.model_path), "algo": self.algo,

@@ -264,3 +264,72 @@ def test_residual_action_parametrisation():
         obs, *_ = venv.step(base)
     with pytest.raises(Exception, match="action_param"):
         ActionMap("residual_add", venv)
+
+
+def test_residual_span_option():
+    """``residual_span``: u = +-1 scales the base law's damping by ct_range[1] ** +-span (default 0.5)."""
+    import gymnasium as gym
+
+    from agents.controllers import make_controller
+    from agents.sb3 import RESIDUAL_SPAN, ActionMap, AgentError
+
+    venv = gym.make_vec("TorsioRide-v0", num_envs=2, vectorization_mode="vector_entry_point", axle="both",
+                        obs_mode="state", preroll_s=0.5)
+    obs, _ = venv.reset(seed=4)
+    core = venv.unwrapped.core
+    law = make_controller("clipped_lqr", venv)
+    base = core.action_to_ct(law(obs))
+    for span in (None, 0.2):
+        amap = ActionMap("residual:clipped_lqr", venv, residual_span=span)
+        s = RESIDUAL_SPAN if span is None else span
+        up = core.action_to_ct(amap(np.ones((2, 4)), obs)) / base
+        dn = core.action_to_ct(amap(-np.ones((2, 4)), obs)) / base
+        np.testing.assert_allclose(up, np.minimum(10.0 ** s, core.ct_max / base), rtol=1e-5)
+        np.testing.assert_allclose(dn, np.maximum(10.0 ** -s, core.ct_min / base), rtol=1e-5)
+    with pytest.raises(AgentError, match="residual_span"):
+        ActionMap("residual:clipped_lqr", venv, residual_span=0.0)
+    # a run folder without the key (the shipped agents trained before it existed) keeps the default span
+    from agents.sb3 import load_policy
+
+    pol = load_policy("pretrained", "both", "loaded")
+    pol.check_env(venv)
+    assert pol._amap.residual_span == RESIDUAL_SPAN
+
+
+def test_sac_actor_init_and_actor_learning_rate():
+    """zero_mean_init / init_log_std start SAC exactly at u = 0 with a set exploration std;
+    actor_lr_scale / actor_delay only change the actor's (and entropy coefficient's) step size."""
+    import torch
+
+    from agents.sb3 import algo_class, init_actor_output, make_sb3_vec_env
+
+    env = make_sb3_vec_env({"axle": "both", "obs_mode": "state", "episode_s": 0.5}, 2, "train",
+                           action_param="residual:clipped_lqr", residual_span=0.25)
+    cls = algo_class("sac")
+    model = cls("MlpPolicy", env, learning_rate=1e-3, actor_lr_scale=0.1, actor_delay=10, learning_starts=0,
+                policy_kwargs={"net_arch": [16, 16]}, device="cpu", seed=0)
+    init_actor_output(model, zero_mean=True, log_std=-3.0)
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    obs = env.reset()
+    act, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(act, np.zeros_like(act))
+    with torch.no_grad():
+        _, log_std, _ = model.actor.get_action_dist_params(torch.as_tensor(obs))
+    np.testing.assert_allclose(log_std.numpy(), -3.0)
+    opts = [model.actor.optimizer, model.critic.optimizer, model.ent_coef_optimizer]
+    lr = lambda o: o.param_groups[0]["lr"]  # noqa: E731
+    model._update_learning_rate(opts)
+    assert lr(model.critic.optimizer) == pytest.approx(1e-3)
+    assert lr(model.actor.optimizer) == 0.0 and lr(model.ent_coef_optimizer) == 0.0  # critic warm-up
+    model._n_updates = 10
+    model._update_learning_rate(opts)
+    assert lr(model.actor.optimizer) == pytest.approx(1e-4) and lr(model.ent_coef_optimizer) == pytest.approx(1e-4)
+    assert lr(model.critic.optimizer) == pytest.approx(1e-3)
+    # plain defaults: SB3's SAC unchanged
+    plain = cls("MlpPolicy", env, learning_rate=1e-3, policy_kwargs={"net_arch": [16, 16]}, device="cpu")
+    plain.set_logger(Logger(folder=None, output_formats=[]))
+    plain._update_learning_rate([plain.actor.optimizer, plain.critic.optimizer])
+    assert lr(plain.actor.optimizer) == lr(plain.critic.optimizer) == pytest.approx(1e-3)
+    env.close()
