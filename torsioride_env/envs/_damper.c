@@ -28,19 +28,19 @@
        for Hl); Gneg (nb, nb); dC, cbars (R, nb) read; taus (R, g nb), fls (R, 4 g), power (R,),
        lift (R,) written.
 
-   filter_add, post, act: see below.
+   gemm_acc, post, act: see below.
 */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <string.h>
 #include <math.h>
+#include <limits.h>
 
 #define NB_MAX 16
 #define G_MAX 64
 /* RB rows at a time, the row index innermost (independent rows: the compiler vectorises and
    overlaps them); nb and g compile-time constants at the main call sites (unrolled loops). */
 #define RB 4
-#define FB 8 /* rows at a time in filter_add */
 
 typedef struct {
     const double *Y, *Ht, *Hl, *Ft, *Fl, *Gneg, *CL;
@@ -280,10 +280,7 @@ done:
     return res;
 }
 
-/* filter_add(Zf, Y, cols, ptr, rows, vals): Y[i, cols[c]] += sum_{k in ptr[c]..ptr[c+1]} Zf[i, rows[k]] vals[k]
-   for every row i: the sparse part of the fused product (the ISO filter states feed only the
-   filter states and the filter outputs, block-diagonally).  Zf (R, nf) and Y (R, ncol) float64 with
-   contiguous rows; cols, ptr, rows int64; vals float64. */
+/* a 1-d C-contiguous int64 array */
 static int get_idx(PyObject *o, Py_buffer *b, const char *name)
 {
     if (PyObject_GetBuffer(o, b, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
@@ -292,7 +289,7 @@ static int get_idx(PyObject *o, Py_buffer *b, const char *name)
     if (*f == '<' || *f == '=' || *f == '@')
         f++;
     if (b->itemsize != 8 || !(strcmp(f, "q") == 0 || strcmp(f, "l") == 0) || b->ndim != 1) {
-        PyErr_Format(PyExc_TypeError, "_damper.filter_add: %s must be a 1-d int64 array", name);
+        PyErr_Format(PyExc_TypeError, "_damper: %s must be a 1-d int64 array", name);
         PyBuffer_Release(b);
         b->obj = NULL;
         return 0;
@@ -300,64 +297,55 @@ static int get_idx(PyObject *o, Py_buffer *b, const char *name)
     return 1;
 }
 
-static PyObject *filter_add(PyObject *self, PyObject *args)
+/* gemm_acc(dgemm, T, C, Y): Y += T @ C through the BLAS dgemm of SciPy (a PyCapsule from
+   scipy.linalg.cython_blas.__pyx_capi__["dgemm"]), for a Y whose rows have any stride (a view into
+   a wider work array: scipy.linalg.blas.dgemm would copy such a C instead of accumulating into
+   it).  T (R, k), C (k, ncol), Y (R, ncol) float64 with contiguous rows.  The same BLAS call as
+   scipy.linalg.blas.dgemm(1, C.T, T.T, beta=1, c=Y.T) (column-major view of the row-major arrays). */
+typedef void (*dgemm_f)(char *, char *, int *, int *, int *, double *, double *, int *, double *, int *,
+                        double *, double *, int *);
+
+static PyObject *gemm_acc(PyObject *self, PyObject *args)
 {
-    PyObject *oZ, *oY, *oc, *op, *orow, *ov;
-    if (!PyArg_ParseTuple(args, "OOOOOO", &oZ, &oY, &oc, &op, &orow, &ov))
+    PyObject *cap, *oT, *oC, *oY;
+    if (!PyArg_ParseTuple(args, "OOOO", &cap, &oT, &oC, &oY))
         return NULL;
-    mat Z = {0}, Y = {0}, V = {0};
-    Py_buffer cb = {0}, pb = {0}, rb = {0};
+    if (!PyCapsule_CheckExact(cap)) {
+        PyErr_SetString(PyExc_TypeError, "_damper.gemm_acc: dgemm must be a PyCapsule");
+        return NULL;
+    }
+    dgemm_f f = (dgemm_f)PyCapsule_GetPointer(cap, PyCapsule_GetName(cap));
+    if (f == NULL)
+        return NULL;
+    mat T = {0}, C = {0}, Y = {0};
     PyObject *res = NULL;
-    if (!get_mat(oZ, &Z, 0, "Zf") || !get_mat(oY, &Y, 1, "Y") || !get_mat(ov, &V, 0, "vals")
-        || !get_idx(oc, &cb, "cols") || !get_idx(op, &pb, "ptr") || !get_idx(orow, &rb, "rows"))
+    if (!get_mat(oT, &T, 0, "T") || !get_mat(oC, &C, 0, "C") || !get_mat(oY, &Y, 1, "Y"))
         goto done;
-    const long long *cols = (const long long *)cb.buf, *ptr = (const long long *)pb.buf,
-                    *rows = (const long long *)rb.buf;
-    const Py_ssize_t nc = cb.shape[0], nnz = rb.shape[0];
-    int ok = Y.rows == Z.rows && pb.shape[0] == nc + 1 && V.b.ndim == 1 && V.cols == nnz && ptr[0] == 0
-             && ptr[nc] == nnz;
-    for (Py_ssize_t c = 0; ok && c < nc; c++)
-        ok = cols[c] >= 0 && cols[c] < Y.cols && ptr[c + 1] >= ptr[c];
-    for (Py_ssize_t k = 0; ok && k < nnz; k++)
-        ok = rows[k] >= 0 && rows[k] < Z.cols;
-    if (!ok) {
-        PyErr_SetString(PyExc_ValueError, "_damper.filter_add: inconsistent shapes or indices");
+    if (T.b.ndim != 2 || C.b.ndim != 2 || Y.b.ndim != 2 || T.cols != C.rows || Y.rows != T.rows
+        || Y.cols != C.cols || T.rows > INT_MAX || C.ld > INT_MAX || T.ld > INT_MAX || Y.ld > INT_MAX) {
+        PyErr_SetString(PyExc_ValueError, "_damper.gemm_acc: inconsistent shapes");
         goto done;
     }
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t i0 = 0; i0 < Y.rows; i0 += FB) { /* FB rows at a time (independent sums) */
-        const double *z[FB];
-        double *y[FB];
-        int n = 0;
-        for (int r = 0; r < FB; r++) {
-            const Py_ssize_t i = i0 + r < Y.rows ? i0 + r : Y.rows - 1;
-            n += i0 + r < Y.rows;
-            z[r] = Z.p + i * Z.ld;
-            y[r] = (double *)Y.p + i * Y.ld;
-        }
-        for (Py_ssize_t c = 0; c < nc; c++) {
-            double acc[FB] = {0.0};
-            for (long long k = ptr[c]; k < ptr[c + 1]; k++) {
-                const double v = V.p[k];
-                const long long j = rows[k];
-                for (int r = 0; r < FB; r++)
-                    acc[r] += z[r][j] * v;
-            }
-            for (int r = 0; r < n; r++) /* (a repeated last row is not added twice) */
-                y[r][cols[c]] += acc[r];
+    if (T.rows > 0 && C.cols > 0) {
+        char nn = 'N';
+        int m = (int)C.cols, n = (int)T.rows, k = (int)T.cols, lda = (int)C.ld, ldb = (int)T.ld,
+            ldc = (int)Y.ld;
+        double one = 1.0;
+        if (lda < 1) lda = 1;
+        if (ldb < 1) ldb = 1;
+        if (ldc < 1) ldc = 1;
+        if (k > 0) {
+            Py_BEGIN_ALLOW_THREADS
+            f(&nn, &nn, &m, &n, &k, &one, (double *)C.p, &lda, (double *)T.p, &ldb, &one, (double *)Y.p, &ldc);
+            Py_END_ALLOW_THREADS
         }
     }
-    Py_END_ALLOW_THREADS
     Py_INCREF(Py_None);
     res = Py_None;
 done:
-    release(&Z); release(&Y); release(&V);
-    if (cb.obj) PyBuffer_Release(&cb);
-    if (pb.obj) PyBuffer_Release(&pb);
-    if (rb.obj) PyBuffer_Release(&rb);
+    release(&T); release(&C); release(&Y);
     return res;
 }
-
 
 /* post(out, obs, met, c_app, power, ep, acc_w, acc_t, acc_p, K, nm, nl, i_iso, i_rot) -> rows not finite
 
@@ -531,12 +519,12 @@ static PyMethodDef methods[] = {
      "solve(Y, r0, f0, Ht, Hl, Ft, Fl, CL, Gneg, dC, cbars, taus, fls, power, lift, g) -> number of rows with "
      "lift-off: the implicit damper solve and the tire lift-off of one control step for every row (see the "
      "C source's header); writes taus, fls, power and lift (and Y of rows with lift-off) in place."},
-    {"filter_add", filter_add, METH_VARARGS,
-     "filter_add(Zf, Y, cols, ptr, rows, vals): Y[:, cols[c]] += Zf[:, rows[ptr[c]:ptr[c+1]]] @ "
-     "vals[ptr[c]:ptr[c+1]] for every c, in place (the sparse part of the fused product)."},
     {"post", post, METH_VARARGS,
      "post(out, obs, met, c_app, power, ep, acc_w, acc_t, acc_p, K, nm, nl, i_iso, i_rot) -> rows not finite: "
      "observation, reward and episode metrics of every row after a batch step (see the C source)."},
+    {"gemm_acc", gemm_acc, METH_VARARGS,
+     "gemm_acc(dgemm, T, C, Y): Y += T @ C in place by SciPy's BLAS dgemm (a capsule of "
+     "scipy.linalg.cython_blas), for a Y with any row stride."},
     {"act", act, METH_VARARGS,
      "act(action, c_app, K, a, c_end, c_bars, dC, nl): action map and actuator lag of every row (see the C "
      "source)."},

@@ -36,7 +36,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg.blas import dgemm as _dgemm
+from scipy.linalg.cython_blas import __pyx_capi__ as _blas_capi
 
 from .. import iso2631, terrain
 from ..model import COORDS, SEAT_OUTPUTS, assemble
@@ -54,8 +54,13 @@ except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
 
 try:  # the optional compiled damper kernel (setup.py; C source: _damper.c)
     from . import _damper
+
+    if not all(hasattr(_damper, f) for f in ("solve", "post", "act", "gemm_acc")):
+        _damper = None  # pragma: no cover - a stale build of an older source: rebuild (pip install -e .)
 except ImportError:  # pragma: no cover - installed without a C compiler
     _damper = None
+#: SciPy's BLAS dgemm (a PyCapsule) for the kernel's in-place accumulation (_damper.gemm_acc)
+_DGEMM = _blas_capi["dgemm"]
 #: True when the compiled damper kernel is built; RideCore(kernel=...) chooses per core
 HAVE_KERNEL = _damper is not None
 
@@ -411,18 +416,16 @@ class RideCore:
         # rows in the order of the work array Z = [terrain samples | 1 | x (ns)] (see _work)
         A = np.vstack([self._fold(A[ns:n_in]), A[n_in:], A[:ns]])
         # The ISO filter states (the last nf of x) feed only the filter states and the filter
-        # outputs, block-diagonally per axis (~4 % of that block is non-zero): with the kernel the
-        # product is a dense one over the other rows plus this sparse part (filter_add).
+        # outputs: with the kernel the product is a dense one over the other rows plus, per run
+        # of contiguous columns the filter states feed (their own columns and the filter outputs),
+        # a small dense product accumulated into those columns (_damper.gemm_acc).  This skips
+        # the ~60 % of the filter rows' products that are structurally zero.
         nd = self.nu + 1 + 2 * self.model.n
         Af = A[nd:]
         assert not Af[:, :2 * self.model.n].any()  # the filters never feed the vehicle
         cols = np.nonzero(Af.any(axis=0))[0]
-        ptr, rows, vals = [0], [], []
-        for c in cols:
-            r = np.nonzero(Af[:, c])[0]
-            rows += r.tolist()
-            vals += Af[r, c].tolist()
-            ptr.append(len(rows))
+        runs = np.split(cols, np.nonzero(np.diff(cols) > 1)[0] + 1) if len(cols) else []
+        filt = [(int(r[0]), int(r[-1]) + 1, np.ascontiguousarray(Af[:, r[0]:r[-1] + 1])) for r in runs]
         # the compiled kernel also applies the tire lift-off inside the fused step: the lift-off
         # force fl_i (4, at the start of internal step i, eq. 19) enters like the damper torques,
         # through Gl: HL[j][i] maps fl_i to r_j (i <= j: the same step's force acts over the step),
@@ -439,8 +442,7 @@ class RideCore:
         CLx[4 * (g - 1):, o0:] += O[ns + 8 + nb:]  # f_lift input of the outputs
         stack = lambda blocks, w: np.ascontiguousarray(np.vstack(blocks) if blocks else np.zeros((0, w)))  # noqa: E731
         self.fused = dict(A=np.ascontiguousarray(A), Ad=np.ascontiguousarray(A[:nd]), n_dense=nd,
-                          sparse=(cols.astype(np.int64), np.array(ptr, dtype=np.int64),
-                                  np.array(rows, dtype=np.int64), np.array(vals)),
+                          filt=filt,
                           Hc=Hc, C=np.ascontiguousarray(C), n_in=n_in, n_out=n_out,
                           kern=(stack([m for j in range(1, g) for m in H[j]], nb),
                                 stack([m for j in range(g) for m in HL[j]], nb),
@@ -768,12 +770,20 @@ class RideCore:
                 self._overrun()
         if single:
             wk = self._work(st, -1)
-        Z = wk["Z"]
+        # two work arrays W0, W1 = [terrain samples | 1 | x_g (ns) | the step's other results]: a
+        # step reads Z = [inputs | 1 | x] of one and writes its results into the other, whose x_g
+        # columns are the next step's state (no copy of the state; see _work)
+        xv = wk["xv"]
+        if st.x is xv[1]:
+            cur = 1
+        else:
+            cur = 0
+            if st.x is not xv[0]:  # a state from elsewhere (reset, gather): into W0
+                np.copyto(xv[0], st.x)
+                st.x = xv[0]
+        wk["cur"] = cur
+        Z = wk["Z"][cur]
         ns = self.ns
-        zx = self.zc_x
-        if st.x.base is not Z:  # the state lives in the work array's last columns from now on
-            Z[:, zx:] = st.x
-            st.x = Z[:, zx:]
         # terrain inputs of this control step: held, then start-of-step values of each internal step
         nu = self.nu
         if single:
@@ -785,7 +795,10 @@ class RideCore:
             else:
                 Z[:, :nu] = st.U[st.k, st.wrow]
         x, out, power, lift = self._physics(Z, dC, c_bars, wk)
-        np.copyto(st.x, x)
+        xn = xv[1 - cur]
+        if x is not xn:  # (the step-by-step path, or the numpy path's lift-off redo, made a new array)
+            np.copyto(xn, x)
+        st.x = xn
         st.k += 1
         st.ep += 1
         st.c_app = c_end
@@ -847,9 +860,14 @@ class RideCore:
             nb = self.nb
             no_lift = np.zeros(R, dtype=bool)
             no_lift.flags.writeable = False
-            Z = np.zeros((R, self.zc_x + self.ns))  # [terrain samples (8 (g + 1)) | 1 | x (ns)]
-            Z[:, self.zc_x - 1] = 1.0  # the constant input of the fused product (static tire loads)
-            wk = dict(Z=Z, Y=np.zeros((R, ncol)), taus=np.zeros((R, self.g * nb)), no_lift=no_lift,
+            # two work arrays [terrain samples (8 (g + 1)) | 1 | x_g (ns) | r_j, F_j, outputs]: a step
+            # reads Z = [samples | 1 | x] of one and writes Y = [x_g | ...] into the other (advance)
+            zx, ns = self.zc_x, self.ns
+            W = [np.zeros((R, zx + max(ncol, ns))) for _ in (0, 1)]
+            for w in W:
+                w[:, zx - 1] = 1.0  # the constant input of the fused product (static tire loads)
+            wk = dict(Z=[w[:, :zx + ns] for w in W], Y=[w[:, zx:zx + ncol] for w in W],
+                      xv=[w[:, zx:zx + ns] for w in W], taus=np.zeros((R, self.g * nb)), no_lift=no_lift,
                       power=np.zeros(R), c_bars=np.zeros((R, nb)), dC=np.zeros((R, nb)), lf=np.zeros(R),
                       fls=np.zeros((R, 4 * self.g)))
             if R >= GJ_MIN_ROWS and not self.kernel:
@@ -892,12 +910,14 @@ class RideCore:
         fz = self.fused
         g, ns, nb = self.g, self.ns, self.nb
         R = Z.shape[0]
-        Y = wk["Y"]
+        Y = wk["Y"][1 - wk["cur"]]  # (into the other work array: see advance)
         # [x_g (ns) | r_j (g nb) | F_j (4 g) | out (n_out)]: the tau-free parts
         if self.kernel:  # a dense product over the inputs and the vehicle states, the filters' sparse share
             nd = fz["n_dense"]
             np.matmul(Z[:, :nd], fz["Ad"], out=Y)
-            _damper.filter_add(Z[:, nd:], Y, *fz["sparse"])
+            Zf = Z[:, nd:]
+            for c0, c1, Af in fz["filt"]:
+                _damper.gemm_acc(_DGEMM, Zf, Af, Y[:, c0:c1])
         else:
             np.matmul(Z, fz["A"], out=Y)
         taus = wk["taus"]
@@ -930,14 +950,14 @@ class RideCore:
                 power = np.einsum("ij,ij->i", ss, c_bars)
             power *= 1.0 / g
         # the damper torques' share (C is zero on the r_j columns, already used)
-        if R >= GJ_MIN_ROWS:  # accumulated by BLAS into Y (as Y^T += C^T taus^T, in place)
-            _dgemm(1.0, fz["C"].T, taus.T, beta=1.0, c=Y.T, overwrite_c=True)
+        if R >= GJ_MIN_ROWS and self.kernel:  # accumulated into Y by BLAS dgemm (beta = 1), in place
+            _damper.gemm_acc(_DGEMM, taus, fz["C"], Y)
         else:
             Y += taus @ fz["C"]
         if Winv is not None:  # numpy: rows with lift-off are redone step by step (_physics)
             Fv = Y[:, f0:o0]  # total vertical tire forces at the start of each internal step
             lift = (Fv < 0.0).any(axis=1) if Fv.min() < 0.0 else None
-        return Y[:, :ns], Y[:, o0:], power, lift
+        return wk["xv"][1 - wk["cur"]], Y[:, o0:], power, lift  # (x_g: the view advance expects)
 
     def _advance_steps(self, x, WW, dC, Winv):
         R = x.shape[0]
