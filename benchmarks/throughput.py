@@ -6,10 +6,14 @@ Single environments are created with ``gym.make`` (TimeLimit, order enforcing an
 wrappers, like CartPole-v1) and stepped with a fixed action (seeded; the step's cost does not depend
 on the action: nothing is cached).  Only ``step`` calls are timed, in chunks of up to 100 steps
 that end with the episode; resets are done outside the timed chunks, for CartPole (every ~10
-steps with a fixed action) as for TorsioRide (every 3000 steps).  The batched figure counts the
-control steps of all vehicles together, at most 2900 steps per window (no autoreset inside).
-Each figure is the best of ``--repeat`` windows of ``--seconds`` (CartPole and the single
-environment alternate), which makes the comparison robust to a noisy (virtual) machine."""
+steps with a fixed action) as for TorsioRide (every 3000 steps).  The batched figures count the
+control steps of all vehicles together; a window never crosses an episode end (the vector env
+is reset, untimed, when fewer steps are left than a window needs).
+
+The figures are measured in ``--repeat`` rounds; each round times one window of ``--seconds``
+of every environment in turn (CartPole, single, N = 1, 64, 1024), and each figure is the best
+of its windows.  Interleaving makes the ratios robust to a (virtual) machine whose speed drifts
+during the run: every figure sees the same spells of slowness."""
 
 import os
 
@@ -64,7 +68,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", default=None, help="write the figures to this JSON file")
     ap.add_argument("--seconds", type=float, default=2.0, help="timing duration of one window (s)")
-    ap.add_argument("--repeat", type=int, default=3, help="windows per figure; the best is reported")
+    ap.add_argument("--repeat", type=int, default=5, help="rounds (windows per figure); the best is reported")
     ap.add_argument("--axle", default="both")
     ap.add_argument("--numpy", action="store_true",
                     help="run the numpy implementation instead of the compiled kernel (for comparison)")
@@ -80,39 +84,50 @@ def main(argv=None):
     env = gym.make("TorsioRide-v0", axle=args.axle)
     if not kernel:
         env.unwrapped.core = RideCore(env.unwrapped.config, kernel=False)
-    cart_runs, single_runs = [], []
     for k, e in enumerate((cart, env)):
         e.reset(seed=0)
         e.action_space.seed(k)
-    for _ in range(args.repeat):
-        cart_runs.append(_time_single(cart, args.seconds))
-        single_runs.append(_time_single(env, args.seconds))
-    cart_sps, single = max(cart_runs), max(single_runs)
-    print(f"CartPole-v1            : {cart_sps:12.0f} steps/s   (windows: {', '.join(f'{v:.0f}' for v in cart_runs)})")
-    print(f"TorsioRide-v0 single   : {single:12.0f} steps/s  ({single / cart_sps:.3f} x CartPole; windows: "
-          f"{', '.join(f'{v:.0f}' for v in single_runs)})")
-    batched = {}
-    for n in (1, 64, 1024):
+    sizes = (1, 64, 1024)
+    venvs, left, t_reset = {}, {}, {}
+    for n in sizes:
         t0 = time.perf_counter()
         venv = gym.make_vec("TorsioRide-v0", num_envs=n, vectorization_mode="vector_entry_point", axle=args.axle)
         if not kernel:
             venv.unwrapped.core = RideCore(venv.unwrapped.config, kernel=False)
         venv.action_space.seed(0)
         venv.reset(seed=0)
-        runs, left = [], 2900  # the episode is 3000 steps: no autoreset inside the timing
-        for _ in range(args.repeat):
-            if left < 5:
-                break
-            sps_k, used = _time_vector(venv, args.seconds, max_steps=min(left, max(5, 2900 // args.repeat)))
-            runs.append(sps_k)
-            left -= used
-        sps = max(runs)
-        batched[str(n)] = sps
-        print(f"TorsioRide-v0 batched N={n:<5d}: {sps:12.0f} steps/s  ({sps / single:.1f} x single; "
-              f"make+reset+timing {time.perf_counter() - t0:.1f} s)")
+        t_reset[n] = time.perf_counter() - t0
+        venvs[n], left[n] = venv, venv.unwrapped.max_episode_steps - 1
+    print("make + first reset of the vector envs: " + ", ".join(f"N={n} {t:.1f} s" for n, t in t_reset.items()))
+    runs = {k: [] for k in ("cart", "single", *sizes)}
+    per_step = {n: None for n in sizes}  # seconds per vector step (sizes the next window)
+    for rnd in range(args.repeat):
+        runs["cart"].append(_time_single(cart, args.seconds))
+        runs["single"].append(_time_single(env, args.seconds))
+        for n in sizes:
+            venv = venvs[n]
+            want = 100 if per_step[n] is None else int(args.seconds / per_step[n]) + 1
+            want = min(want, venv.unwrapped.max_episode_steps - 1)
+            if left[n] < max(5, want):  # not enough of the episode left: reset (untimed)
+                venv.reset(seed=1000 * (rnd + 1))
+                left[n] = venv.unwrapped.max_episode_steps - 1
+            sps_k, used = _time_vector(venv, args.seconds, max_steps=min(left[n], want))
+            runs[n].append(sps_k)
+            per_step[n] = n / sps_k
+            left[n] -= used
+        print(f"round {rnd + 1}/{args.repeat}: CartPole {runs['cart'][-1]:.0f}, single {runs['single'][-1]:.0f}, "
+              + ", ".join(f"N={n} {runs[n][-1]:.0f}" for n in sizes) + " steps/s", flush=True)
+    for venv in venvs.values():
         venv.close()
-        del venv
-    res = {"cartpole_sps": cart_sps, "single_sps": single, "batched_sps": batched, "kernel": kernel}
+    cart_sps, single = max(runs["cart"]), max(runs["single"])
+    batched = {str(n): max(runs[n]) for n in sizes}
+    print(f"CartPole-v1                  : {cart_sps:12.0f} steps/s")
+    print(f"TorsioRide-v0 single         : {single:12.0f} steps/s  ({single / cart_sps:.3f} x CartPole)")
+    for n in sizes:
+        sps = batched[str(n)]
+        print(f"TorsioRide-v0 batched N={n:<5d}: {sps:12.0f} steps/s  ({sps / single:.1f} x single)")
+    res = {"cartpole_sps": cart_sps, "single_sps": single, "batched_sps": batched, "kernel": kernel,
+           "windows": {str(k): v for k, v in runs.items()}}
     ok6 = single >= 0.1 * cart_sps and batched["1024"] >= 30 * single
     print(f"acceptance 6 (single >= 0.1 CartPole, N=1024 >= 30 single): {'PASS' if ok6 else 'FAIL'}")
     if args.json:

@@ -489,9 +489,9 @@ def synthesize(
         band = slice(0, 0)
         deriv = np.zeros(0, dtype=complex)
 
-    z = scipy.fft.irfft(x, n=n_rec, axis=-1, workers=-1)[:, :n_out]
+    z = scipy.fft.irfft(x, n=n_rec, axis=-1)[:, :n_out]
     x[:, band] *= deriv
-    zdot = scipy.fft.irfft(x, n=n_rec, axis=-1, workers=-1)[:, :n_out]
+    zdot = scipy.fft.irfft(x, n=n_rec, axis=-1)[:, :n_out]
     del x
 
     z = z - z.mean(axis=1, keepdims=True)

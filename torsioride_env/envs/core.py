@@ -441,6 +441,10 @@ class RideCore:
             CLx[4 * i:4 * (i + 1), o0:] = Xl @ Ox
         CLx[4 * (g - 1):, o0:] += O[ns + 8 + nb:]  # f_lift input of the outputs
         stack = lambda blocks, w: np.ascontiguousarray(np.vstack(blocks) if blocks else np.zeros((0, w)))  # noqa: E731
+        # zero columns up to a multiple of 8: BLAS runs ~12 % faster on 128 than on 127 columns
+        # (measured, N = 1024); the padding columns of the work array stay 0 and are never read
+        pad = lambda M: np.pad(M, ((0, 0), (0, -M.shape[1] % 8)))  # noqa: E731
+        A, C, CLx = pad(A), pad(C), pad(CLx)
         self.fused = dict(A=np.ascontiguousarray(A), Ad=np.ascontiguousarray(A[:nd]), n_dense=nd,
                           filt=filt,
                           Hc=Hc, C=np.ascontiguousarray(C), n_in=n_in, n_out=n_out,
@@ -957,7 +961,7 @@ class RideCore:
         if Winv is not None:  # numpy: rows with lift-off are redone step by step (_physics)
             Fv = Y[:, f0:o0]  # total vertical tire forces at the start of each internal step
             lift = (Fv < 0.0).any(axis=1) if Fv.min() < 0.0 else None
-        return wk["xv"][1 - wk["cur"]], Y[:, o0:], power, lift  # (x_g: the view advance expects)
+        return wk["xv"][1 - wk["cur"]], Y[:, o0:o0 + fz["n_out"]], power, lift  # (x_g: the view advance expects)
 
     def _advance_steps(self, x, WW, dC, Winv):
         R = x.shape[0]

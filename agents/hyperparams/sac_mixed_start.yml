@@ -1,0 +1,35 @@
+# rl-baselines3-zoo style (see sac.yml for the non-SB3 keys).  Residual SAC over the
+# mixed skyhook-ADD law (the best classic law with one axle suspended), started *at* the law and moved slowly (docs/agents.md, "Pretrained agents"):
+#   zero_mean_init   the actor's mean layer starts at 0, i.e. the deterministic policy is the law itself;
+#   init_log_std     exploration std exp(-3) = 0.05 in the agent output from the start (SB3's
+#                    policy_kwargs log_std_init only acts with gSDE);
+#   residual_span    u = +-1 scales the law's damping by 10 ** +-0.25 (default 0.5);
+#   actor_delay      10 000 critic-only gradient steps (40k env steps) before the actor moves;
+#   actor_lr_scale   actor (and entropy-coefficient) learning rate = 0.1 x the critic's.
+# The best validation checkpoint comes 20k-30k steps after the actor starts (60k-90k here);
+# eval_freq 10000 on 16 validation terrains catches it.
+TorsioRide-v0:
+  n_timesteps: !!float 1.6e5
+  policy: 'MlpPolicy'
+  n_envs: 8
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
+  env_kwargs: "{'obs_mode': 'state'}"
+  learning_rate: !!float 3e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 10000
+  gamma: 0.9
+  tau: 0.01
+  train_freq: 1
+  gradient_steps: 2
+  ent_coef: !!float 1e-4
+  use_sde: False
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], qf=[256, 256]))"
+  action_param: residual:mixed
+  residual_span: 0.25
+  zero_mean_init: True
+  init_log_std: -3
+  actor_lr_scale: 0.1
+  actor_delay: 10000
+  eval_freq: 10000
+  n_eval_episodes: 16
