@@ -113,6 +113,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.fft
@@ -408,6 +409,38 @@ def _record_length(n_out: int, tau: float, dt: float, v: float, n_min: float) ->
     return int(scipy.fft.next_fast_len(max(n_need, n_low, 2), real=True))
 
 
+@lru_cache(maxsize=32)
+def _synthesis_plan(spec: TerrainSpec, v: float, n_rec: int, dt: float, tau: float):
+    """The draw-independent part of :func:`synthesize` for one record layout (a pure function,
+    cached: every reset of an environment uses the same layout): the band of FFT lines that carry
+    power (a slice), the amplitudes of the common (coherent) and the independent part of each
+    line, the rear-axle delay factors and the derivative factors; None for an empty band.
+    Read-only arrays."""
+    period = n_rec * dt
+    n_lines = n_rec // 2 + 1
+    df = 1.0 / period
+    # Only the lines inside the (Nyquist-truncated) band carry power; the
+    # DC line and, for even n_rec, the Nyquist line are always zero.
+    k_hi_max = n_lines - 1 if n_rec % 2 else n_lines - 2
+    k_lo = max(1, int(math.ceil(spec.n_min * v * period - 1e-9)))
+    k_hi = min(k_hi_max, int(math.floor(spec.n_max * v * period + 1e-9)))
+    if k_hi < k_lo:
+        return None
+    fb = np.arange(k_lo, k_hi + 1) * df
+    nb = fb / v
+    # un-enveloped power law inside the band, then the *signed* enveloping
+    # response, so that the record is literally the moving average of
+    # the un-enveloped one (same draws)
+    s_raw = spec.alpha * nb ** (-spec.beta) / v
+    s_raw[(nb < spec.n_min) | (nb > spec.n_max)] = 0.0
+    g = coherency(spec, nb)
+    amp = n_rec * np.sqrt(s_raw * (df / 2.0)) * np.sinc(nb * spec.contact_length)
+    out = (amp * np.sqrt(g), amp * np.sqrt(1.0 - g), np.exp(-2j * np.pi * tau * fb), 2j * np.pi * fb)
+    for arr in out:
+        arr.flags.writeable = False
+    return (slice(k_lo, k_hi + 1), *out)
+
+
 def synthesize(
     spec: TerrainSpec,
     speed: float,
@@ -451,43 +484,23 @@ def synthesize(
     n_rec = _record_length(n_out, tau, dt, v, spec.n_min)
     period = n_rec * dt
 
-    n_lines = n_rec // 2 + 1
-    df = 1.0 / period
-    # Only the lines inside the (Nyquist-truncated) band carry power; the
-    # DC line and, for even n_rec, the Nyquist line are always zero.
-    k_hi_max = n_lines - 1 if n_rec % 2 else n_lines - 2
-    k_lo = max(1, int(math.ceil(spec.n_min * v * period - 1e-9)))
-    k_hi = min(k_hi_max, int(math.floor(spec.n_max * v * period + 1e-9)))
-    x = np.zeros((4, n_lines), dtype=complex)
-    if k_hi >= k_lo:
-        fb = np.arange(k_lo, k_hi + 1) * df
-        nb = fb / v
-        # un-enveloped power law inside the band, then the *signed* enveloping
-        # response, so that the record is literally the moving average of
-        # the un-enveloped one (same draws)
-        s_raw = spec.alpha * nb ** (-spec.beta) / v
-        s_raw[(nb < spec.n_min) | (nb > spec.n_max)] = 0.0
-        g = coherency(spec, nb)
-        amp = n_rec * np.sqrt(s_raw * (df / 2.0)) * np.sinc(nb * spec.contact_length)
-        a_c = amp * np.sqrt(g)
-        a_e = amp * np.sqrt(1.0 - g)
+    plan = _synthesis_plan(spec, v, n_rec, dt, tau)
+    x = np.zeros((4, n_rec // 2 + 1), dtype=complex)
+    if plan is not None:
+        band, a_c, a_e, delay, deriv = plan
         # Fixed draw layout: (component [C, E_L, E_R], line, [re, im]);
         # unit circular complex Gaussians, E|.|^2 = 1.
-        w = rng.standard_normal((3, fb.size, 2))
+        w = rng.standard_normal((3, a_c.size, 2))
         w *= math.sqrt(0.5)
         w = w.view(complex)[..., 0]
         common = a_c * w[0]
-        band = slice(k_lo, k_hi + 1)
         x[FL, band] = common + a_e * w[1]
         x[FR, band] = common + a_e * w[2]
         del w, common
-        delay = np.exp(-2j * np.pi * tau * fb)
         x[RL, band] = x[FL, band] * delay
         x[RR, band] = x[FR, band] * delay
-        deriv = 2j * np.pi * fb
     else:  # band entirely above Nyquist or below 1/period: flat record
-        band = slice(0, 0)
-        deriv = np.zeros(0, dtype=complex)
+        band, deriv = slice(0, 0), np.zeros(0, dtype=complex)
 
     z = scipy.fft.irfft(x, n=n_rec, axis=-1)[:, :n_out]
     x[:, band] *= deriv
