@@ -279,6 +279,26 @@ def _need_kernel():
     return C
 
 
+def test_gemm_acc_accumulates_into_a_strided_view():
+    """The kernel's Y += T @ C (SciPy's dgemm through its capsule) on a column block of a wider
+    array: in place, equal to numpy, the other columns untouched; bad shapes are refused."""
+    C = _need_kernel()
+    rng = np.random.default_rng(3)
+    for R in (1, 2, 70, 257):
+        W = rng.normal(size=(R, 40))
+        T = rng.normal(size=(R, 16))
+        M = rng.normal(size=(16, 13))
+        W0 = W.copy()
+        C._damper.gemm_acc(C._DGEMM, T, M, W[:, 5:18])
+        np.testing.assert_allclose(W[:, 5:18], W0[:, 5:18] + T @ M, rtol=1e-13, atol=1e-12)
+        np.testing.assert_array_equal(W[:, :5], W0[:, :5])
+        np.testing.assert_array_equal(W[:, 18:], W0[:, 18:])
+    with pytest.raises(ValueError):
+        C._damper.gemm_acc(C._DGEMM, T, M, W[:, 5:17])
+    with pytest.raises(TypeError):
+        C._damper.gemm_acc(None, T, M, W[:, 5:18])
+
+
 @pytest.mark.parametrize("axle,dt", [("both", 0.005), ("front", 0.005), ("both", 0.0025), ("rear", 0.01)])
 def test_damper_kernel_matches_lapack(axle, dt):
     """The compiled per-vehicle step (damper solve and tire lift-off) against LAPACK inverses and

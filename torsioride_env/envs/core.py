@@ -916,7 +916,7 @@ class RideCore:
         R = Z.shape[0]
         Y = wk["Y"][1 - wk["cur"]]  # (into the other work array: see advance)
         # [x_g (ns) | r_j (g nb) | F_j (4 g) | out (n_out)]: the tau-free parts
-        if self.kernel:  # a dense product over the inputs and the vehicle states, the filters' sparse share
+        if self.kernel:  # a dense product over the inputs and the vehicle states, the filters' column blocks
             nd = fz["n_dense"]
             np.matmul(Z[:, :nd], fz["Ad"], out=Y)
             Zf = Z[:, nd:]
