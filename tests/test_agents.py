@@ -222,6 +222,18 @@ def test_hyperparam_files():
     for algo in ALGOS:
         kw, run_ = split_hyperparams(load_hyperparams(algo))
         assert "policy" in kw and run_["n_timesteps"] > 0 and run_["n_envs"] >= 1
+    # every shipped file (the pretrained agents' recipes too) parses, and every pretrained agent
+    # names a file that exists
+    from agents.sb3 import HYPERPARAMS_DIR, PRETRAINED_DIR
+
+    files = sorted(HYPERPARAMS_DIR.glob("*.yml"))
+    assert len(files) >= len(ALGOS) + 3
+    for f in files:
+        kw, run_ = split_hyperparams(load_hyperparams("sac", f))
+        assert "policy" in kw and run_["n_timesteps"] > 0, f
+    for cfg in PRETRAINED_DIR.glob("*/config.json"):
+        hp = json.loads(cfg.read_text())["hyperparams_file"]
+        assert (HYPERPARAMS_DIR.parent.parent / hp).is_file(), (cfg, hp)
 
 
 def test_log_ratio_action_parametrisation():
