@@ -88,7 +88,7 @@ def main(argv=None):
         e.reset(seed=0)
         e.action_space.seed(k)
     sizes = (1, 64, 1024)
-    venvs, left, t_reset = {}, {}, {}
+    venvs, left, t_reset, per_step = {}, {}, {}, {}  # per_step: seconds per vector step (window size)
     for n in sizes:
         t0 = time.perf_counter()
         venv = gym.make_vec("TorsioRide-v0", num_envs=n, vectorization_mode="vector_entry_point", axle=args.axle)
@@ -98,16 +98,18 @@ def main(argv=None):
         venv.reset(seed=0)
         t_reset[n] = time.perf_counter() - t0
         venvs[n], left[n] = venv, venv.unwrapped.max_episode_steps - 1
+        # warm-up (not counted): 5 steps, which also size the first window
+        sps_w, used = _time_vector(venv, 0.0, max_steps=10)
+        per_step[n] = n / sps_w
+        left[n] -= used
     print("make + first reset of the vector envs: " + ", ".join(f"N={n} {t:.1f} s" for n, t in t_reset.items()))
     runs = {k: [] for k in ("cart", "single", *sizes)}
-    per_step = {n: None for n in sizes}  # seconds per vector step (sizes the next window)
     for rnd in range(args.repeat):
         runs["cart"].append(_time_single(cart, args.seconds))
         runs["single"].append(_time_single(env, args.seconds))
         for n in sizes:
             venv = venvs[n]
-            want = 100 if per_step[n] is None else int(args.seconds / per_step[n]) + 1
-            want = min(want, venv.unwrapped.max_episode_steps - 1)
+            want = min(int(args.seconds / per_step[n]) + 1, venv.unwrapped.max_episode_steps - 1)
             if left[n] < max(5, want):  # not enough of the episode left: reset (untimed)
                 venv.reset(seed=1000 * (rnd + 1))
                 left[n] = venv.unwrapped.max_episode_steps - 1
