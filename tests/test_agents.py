@@ -278,7 +278,7 @@ def test_residual_action_parametrisation():
         ActionMap("residual_add", venv)
 
 
-def test_residual_span_option():
+def test_residual_span_option(tmp_path):
     """``residual_span``: u = +-1 scales the base law's damping by ct_range[1] ** +-span (default 0.5)."""
     import gymnasium as gym
 
@@ -300,10 +300,21 @@ def test_residual_span_option():
         np.testing.assert_allclose(dn, np.maximum(10.0 ** -s, core.ct_min / base), rtol=1e-5)
     with pytest.raises(AgentError, match="residual_span"):
         ActionMap("residual:clipped_lqr", venv, residual_span=0.0)
-    # a run folder without the key (the shipped agents trained before it existed) keeps the default span
-    from agents.sb3 import load_policy
+    # a run folder keeps its span; one without the key (runs trained before it existed) the default
+    import shutil
+
+    from agents.sb3 import PRETRAINED_DIR, load_policy
 
     pol = load_policy("pretrained", "both", "loaded")
+    pol.check_env(venv)
+    assert pol._amap.residual_span == 0.25  # agents/hyperparams/sac_clipped_start.yml
+    old = tmp_path / "old_run"
+    shutil.copytree(PRETRAINED_DIR / "both_loaded", old)
+    cfg = json.loads((old / "config.json").read_text())
+    cfg.pop("residual_span")
+    cfg["hyperparams"].pop("residual_span")
+    (old / "config.json").write_text(json.dumps(cfg))
+    pol = load_policy(str(old), "both", "loaded")
     pol.check_env(venv)
     assert pol._amap.residual_span == RESIDUAL_SPAN
 
