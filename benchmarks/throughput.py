@@ -99,7 +99,7 @@ def main(argv=None):
         t_reset[n] = time.perf_counter() - t0
         venvs[n], left[n] = venv, venv.unwrapped.max_episode_steps - 1
         # warm-up (not counted): 5 steps, which also size the first window
-        sps_w, used = _time_vector(venv, 0.0, max_steps=10)
+        sps_w, used = _time_vector(venv, 0.0, max_steps=5)
         per_step[n] = n / sps_w
         left[n] -= used
     print("make + first reset of the vector envs: " + ", ".join(f"N={n} {t:.1f} s" for n, t in t_reset.items()))

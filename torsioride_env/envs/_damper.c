@@ -171,7 +171,8 @@ static int get_mat(PyObject *o, mat *m, int writable, const char *name)
     m->p = (const double *)b->buf;
     m->rows = b->ndim == 2 ? b->shape[0] : 1;
     m->cols = b->shape[b->ndim - 1];
-    m->ld = b->ndim == 2 ? b->strides[0] / (Py_ssize_t)sizeof(double) : m->cols;
+    /* (the row stride of a single row is arbitrary in numpy: take the row length) */
+    m->ld = b->ndim == 2 && m->rows > 1 ? b->strides[0] / (Py_ssize_t)sizeof(double) : m->cols;
     return 1;
 }
 
@@ -322,23 +323,19 @@ static PyObject *gemm_acc(PyObject *self, PyObject *args)
     if (!get_mat(oT, &T, 0, "T") || !get_mat(oC, &C, 0, "C") || !get_mat(oY, &Y, 1, "Y"))
         goto done;
     if (T.b.ndim != 2 || C.b.ndim != 2 || Y.b.ndim != 2 || T.cols != C.rows || Y.rows != T.rows
-        || Y.cols != C.cols || T.rows > INT_MAX || C.ld > INT_MAX || T.ld > INT_MAX || Y.ld > INT_MAX) {
+        || Y.cols != C.cols || T.ld < T.cols || C.ld < C.cols || Y.ld < Y.cols || T.rows > INT_MAX
+        || C.ld > INT_MAX || T.ld > INT_MAX || Y.ld > INT_MAX) {
         PyErr_SetString(PyExc_ValueError, "_damper.gemm_acc: inconsistent shapes");
         goto done;
     }
-    if (T.rows > 0 && C.cols > 0) {
+    if (T.rows > 0 && C.cols > 0 && T.cols > 0) { /* (ld >= cols >= 1 here, as BLAS requires) */
         char nn = 'N';
         int m = (int)C.cols, n = (int)T.rows, k = (int)T.cols, lda = (int)C.ld, ldb = (int)T.ld,
             ldc = (int)Y.ld;
         double one = 1.0;
-        if (lda < 1) lda = 1;
-        if (ldb < 1) ldb = 1;
-        if (ldc < 1) ldc = 1;
-        if (k > 0) {
-            Py_BEGIN_ALLOW_THREADS
-            f(&nn, &nn, &m, &n, &k, &one, (double *)C.p, &lda, (double *)T.p, &ldb, &one, (double *)Y.p, &ldc);
-            Py_END_ALLOW_THREADS
-        }
+        Py_BEGIN_ALLOW_THREADS
+        f(&nn, &nn, &m, &n, &k, &one, (double *)C.p, &lda, (double *)T.p, &ldb, &one, (double *)Y.p, &ldc);
+        Py_END_ALLOW_THREADS
     }
     Py_INCREF(Py_None);
     res = Py_None;

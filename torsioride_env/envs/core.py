@@ -785,8 +785,7 @@ class RideCore:
             if st.x is not xv[0]:  # a state from elsewhere (reset, gather): into W0
                 np.copyto(xv[0], st.x)
                 st.x = xv[0]
-        wk["cur"] = cur
-        Z = wk["Z"][cur]
+        Z, nxt = wk["Z"][cur], 1 - cur
         ns = self.ns
         # terrain inputs of this control step: held, then start-of-step values of each internal step
         nu = self.nu
@@ -798,8 +797,8 @@ class RideCore:
                 Z[:, :nu] = st.U[k0]
             else:
                 Z[:, :nu] = st.U[st.k, st.wrow]
-        x, out, power, lift = self._physics(Z, dC, c_bars, wk)
-        xn = xv[1 - cur]
+        x, out, power, lift = self._physics(Z, dC, c_bars, wk, nxt)
+        xn = xv[nxt]
         if x is not xn:  # (the step-by-step path, or the numpy path's lift-off redo, made a new array)
             np.copyto(xn, x)
         st.x = xn
@@ -819,14 +818,15 @@ class RideCore:
             f"control steps); pass max_episode_steps={cfg.episode_steps} to gym.make / gym.make_vec "
             f"when changing episode_s or control_period, or call reset()")
 
-    def _physics(self, Z, dC, c_bars, wk):
-        """The internal steps of one control period for the rows of Z = [inputs, 1, x] (pure)."""
+    def _physics(self, Z, dC, c_bars, wk, nxt):
+        """The internal steps of one control period for the rows of Z = [inputs, 1, x] (pure; the
+        fused path writes its results into work array ``nxt``)."""
         x0 = Z[:, self.zc_x:]
         if self.fused is None:
             return self._advance_steps(x0, self._held(Z[:, :self.nu]), dC, self._implicit_inverse(dC, wk))
         # (I - G dC)^-1 per vehicle: this control step's damper solve (in the kernel: per row, in C)
         Winv = None if self.kernel else self._implicit_inverse(dC, wk)
-        x, out, power, lift = self._advance_fused(Z, dC, c_bars, Winv, wk)
+        x, out, power, lift = self._advance_fused(Z, dC, c_bars, Winv, wk, nxt)
         if lift is None:
             return x, out, power, wk["no_lift"]
         if Winv is not None and lift.any():  # numpy path: vehicles with lift-off take the internal steps one by one
@@ -910,11 +910,11 @@ class RideCore:
             A[k + 1:, k] = lk
         return _BatchLU(A, 1.0 / A.reshape(nb * nb, R)[::nb + 1], self.G_neg, dC)
 
-    def _advance_fused(self, Z, dC, c_bars, Winv, wk):
+    def _advance_fused(self, Z, dC, c_bars, Winv, wk, nxt):
         fz = self.fused
         g, ns, nb = self.g, self.ns, self.nb
         R = Z.shape[0]
-        Y = wk["Y"][1 - wk["cur"]]  # (into the other work array: see advance)
+        Y = wk["Y"][nxt]  # (into the other work array: see advance)
         # [x_g (ns) | r_j (g nb) | F_j (4 g) | out (n_out)]: the tau-free parts
         if self.kernel:  # a dense product over the inputs and the vehicle states, the filters' column blocks
             nd = fz["n_dense"]
@@ -961,7 +961,7 @@ class RideCore:
         if Winv is not None:  # numpy: rows with lift-off are redone step by step (_physics)
             Fv = Y[:, f0:o0]  # total vertical tire forces at the start of each internal step
             lift = (Fv < 0.0).any(axis=1) if Fv.min() < 0.0 else None
-        return wk["xv"][1 - wk["cur"]], Y[:, o0:o0 + fz["n_out"]], power, lift  # (x_g: the view advance expects)
+        return wk["xv"][nxt], Y[:, o0:o0 + fz["n_out"]], power, lift  # (x_g: the view advance expects)
 
     def _advance_steps(self, x, WW, dC, Winv):
         R = x.shape[0]
