@@ -17,8 +17,8 @@ from __future__ import annotations
 import ast
 import json
 import os
-import zipfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import yaml
@@ -167,12 +167,40 @@ def parse_kwargs_string(s) -> dict:
     return out
 
 
-def split_hyperparams(hp: dict) -> tuple[dict, dict]:
-    """(algorithm kwargs, run settings: n_timesteps, n_envs, normalize, env_kwargs, eval_*)."""
+RUN_KEYS = ("n_timesteps", "n_envs", "normalize", "env_kwargs", "eval_freq", "n_eval_episodes", "eval_episode_s",
+            "frame_stack", "action_param", "residual_span", "zero_mean_init", "init_log_std")
+ZOO_KEYS = ("policy", "noise_type", "noise_std")
+
+
+def allowed_keys(algo: str) -> set[str]:
+    """Every key a hyperparameter entry of ``algo`` may hold: run settings, zoo keys and the
+    algorithm constructor's parameters (SAC: also ``actor_lr_scale``, ``actor_delay``)."""
+    import inspect
+
+    cls = algo_class(algo)
+    keys = set(RUN_KEYS) | set(ZOO_KEYS)
+    for c in cls.__mro__:
+        if "__init__" in vars(c):
+            keys |= {n for n, prm in inspect.signature(c.__init__).parameters.items()
+                     if prm.kind in (prm.POSITIONAL_OR_KEYWORD, prm.KEYWORD_ONLY)}
+        if c.__module__.startswith("stable_baselines3.") and "__init__" in vars(c):
+            break  # the SB3 class itself; its bases take what it passes on
+    return keys - {"self", "env", "seed", "device", "verbose", "tensorboard_log", "_init_setup_model"}
+
+
+def split_hyperparams(hp: dict, algo: str | None = None) -> tuple[dict, dict]:
+    """(algorithm kwargs, run settings: n_timesteps, n_envs, normalize, env_kwargs, eval_*).
+
+    With ``algo``, a key that is neither a run setting nor a parameter of the algorithm raises
+    AgentError (one line naming the key and the allowed ones)."""
     hp = dict(hp)
+    if algo is not None:
+        unknown = sorted(set(hp) - allowed_keys(algo))
+        if unknown:
+            raise AgentError(f"unknown hyperparameter key(s) {', '.join(map(repr, unknown))} for {algo}; allowed: "
+                             f"{', '.join(sorted(allowed_keys(algo)))}")
     run = {}
-    for k in ("n_timesteps", "n_envs", "normalize", "env_kwargs", "eval_freq", "n_eval_episodes",
-              "eval_episode_s", "frame_stack", "action_param", "residual_span", "zero_mean_init", "init_log_std"):
+    for k in RUN_KEYS:
         if k in hp:
             run[k] = hp.pop(k)
     if "policy_kwargs" in hp:
@@ -287,9 +315,116 @@ def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 
     return VecMonitor(v) if monitor else v
 
 
+# ----------------------------------------------------------------------------- models from config.json
+def spaces_record(model) -> dict:
+    """The observation and action spaces the policy sees (after frame stacking), for config.json."""
+    def box(sp):
+        return {"shape": list(sp.shape), "dtype": str(sp.dtype),
+                "low": np.asarray(sp.low, np.float64).ravel().tolist(),
+                "high": np.asarray(sp.high, np.float64).ravel().tolist()}
+
+    return {"observation_space": box(model.observation_space), "action_space": box(model.action_space)}
+
+
+def spaces_from_record(rec: dict):
+    from gymnasium import spaces
+
+    try:
+        out = []
+        for k in ("observation_space", "action_space"):
+            r = rec[k]
+            shape = tuple(int(n) for n in r["shape"])
+            dtype = np.dtype(r["dtype"])
+            low = np.asarray(r["low"], np.float64).astype(dtype).reshape(shape)
+            high = np.asarray(r["high"], np.float64).astype(dtype).reshape(shape)
+            out.append(spaces.Box(low, high, shape, dtype=dtype))
+    except (KeyError, TypeError, ValueError) as e:
+        raise AgentError(f"corrupt 'spaces' entry in the run's config.json: {e}") from None
+    return tuple(out)
+
+
+def _spaces_env(obs_space, act_space):
+    """A VecEnv with the given spaces that is never stepped: only to build a model for inference."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    class SpacesOnly(gym.Env):
+        observation_space, action_space = obs_space, act_space
+
+        def reset(self, *, seed=None, options=None):
+            return self.observation_space.sample(), {}
+
+        def step(self, action):
+            raise RuntimeError("SpacesOnly is never stepped")
+
+    return DummyVecEnv([SpacesOnly])
+
+
+def build_model(config: dict, env, seed: int | None = None, tensorboard_log: str | None = None, inference=False):
+    """A new SB3 model of ``config["algo"]`` with ``config["hyperparams"]`` on ``env`` (train.py's
+    construction; ``inference``: tiny replay buffer, for a policy whose weights are loaded next)."""
+    algo = config.get("algo")
+    if algo not in ALGOS or not isinstance(config.get("hyperparams"), dict):
+        raise AgentError("the run's config.json has no valid 'algo' and 'hyperparams'")
+    algo_kw, run = split_hyperparams(config["hyperparams"], algo)
+    kw = make_action_noise(algo_kw, int(np.prod(env.action_space.shape)))
+    policy = kw.pop("policy", "MlpPolicy")
+    if inference and "buffer_size" in kw:
+        kw["buffer_size"] = 1
+    model = algo_class(algo)(policy, env, seed=seed, verbose=0, device="cpu", tensorboard_log=tensorboard_log, **kw)
+    if not inference and (run.get("zero_mean_init") or run.get("init_log_std") is not None):
+        init_actor_output(model, zero_mean=bool(run.get("zero_mean_init")),
+                          log_std=None if run.get("init_log_std") is None else float(run["init_log_std"]))
+    return model
+
+
+def check_archive_data(path, model) -> None:
+    """Refuse an archive whose ``data`` entry (parsed as JSON, nothing unpickled) holds a key that
+    SB3 does not write for ``model`` (a crafted or foreign file)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data").decode("utf-8")) if "data" in zf.namelist() else {}
+    except (zipfile.BadZipFile, OSError, ValueError, UnicodeDecodeError) as e:
+        raise AgentError(f"corrupt policy file {path}: its 'data' entry is not JSON ({type(e).__name__})") from None
+    extra = sorted(set(data) - set(vars(model))) if isinstance(data, dict) else ["<not an object>"]
+    if extra:
+        raise AgentError(f"policy file {path}: unexpected entr{'ies' if len(extra) > 1 else 'y'} "
+                         f"{', '.join(map(repr, extra[:5]))} in its 'data' (not written by SB3 for this model); refused")
+
+
+def restore_weights(model, path) -> None:
+    """Load the weights (and torch variables such as SAC's log_ent_coef) of an SB3 archive into
+    ``model``, weights only: ``load_from_zip_file(load_data=False)``, nothing unpickled."""
+    from stable_baselines3.common.save_util import recursive_setattr
+
+    from .runfiles import load_weights
+
+    params, pt_vars = load_weights(path)
+    try:
+        model.set_parameters(params, exact_match=False, device="cpu")
+        if "policy" not in params:
+            raise ValueError("no policy weights")
+        for name, v in (pt_vars or {}).items():
+            if v is not None:
+                recursive_setattr(model, f"{name}.data", v.data)
+    except (ValueError, RuntimeError, KeyError, AttributeError) as e:
+        raise AgentError(f"the weights in {path} do not fit the model of its config.json: "
+                         f"{(str(e).splitlines() or [''])[0][:200]}") from None
+
+
 # ----------------------------------------------------------------------------- loaded policies
+def _find_vecnormalize(folder: Path, stem: str) -> Path | None:
+    prefix = "best_" if stem == "best_model" else ""
+    for name in (f"{prefix}vecnormalize.json", "vecnormalize.json", f"{prefix}vecnormalize.pkl", "vecnormalize.pkl"):
+        if (folder / name).exists():
+            return folder / name
+    return None
+
+
 def resolve_policy_path(path: str, axle: str, load: str) -> tuple[Path, Path | None, Path | None]:
-    """(model.zip, vecnormalize.pkl or None, config.json or None) of ``--policy PATH|pretrained``."""
+    """(model.zip, normalisation file or None, config.json or None) of ``--policy PATH|pretrained``."""
     if path == "pretrained":
         p = PRETRAINED_DIR / f"{axle}_{load}"
         if not p.exists():
@@ -307,59 +442,57 @@ def resolve_policy_path(path: str, axle: str, load: str) -> tuple[Path, Path | N
         zp = p if p.suffix == ".zip" or p.exists() else p.with_suffix(".zip")
         if not zp.exists():
             raise AgentError(f"policy file not found: {path}")
-    vn = zp.parent / ("best_vecnormalize.pkl" if zp.stem == "best_model" else "vecnormalize.pkl")
-    if not vn.exists():
-        vn = zp.parent / "vecnormalize.pkl"
     cfg = zp.parent / "config.json"
-    return zp, (vn if vn.exists() else None), (cfg if cfg.exists() else None)
+    return zp, _find_vecnormalize(zp.parent, zp.stem), (cfg if cfg.exists() else None)
 
 
 def read_policy_config(cfg_path: Path | None) -> dict:
+    from .runfiles import RunFileError, read_json
+
     if cfg_path is None:
         return {}
     try:
-        return json.loads(cfg_path.read_text())
-    except (OSError, ValueError) as e:
-        raise AgentError(f"corrupt policy configuration {cfg_path}: {e}") from None
+        cfg = read_json(cfg_path, "policy configuration")
+    except RunFileError as e:
+        raise AgentError(str(e)) from None
+    if not isinstance(cfg, dict):
+        raise AgentError(f"corrupt policy configuration {cfg_path}: not a JSON object")
+    return cfg
 
 
 class PolicyController(Controller):
-    """An SB3 model as an obs -> action controller (deterministic, VecNormalize stats applied)."""
+    """An SB3 model as an obs -> action controller (deterministic, VecNormalize stats applied).
+
+    Safe by default: the policy is rebuilt from ``config.json`` (algorithm, hyperparameters,
+    spaces) and only its weights are read from the archive; the normalisation statistics come from
+    a JSON file.  Pickled content (an old ``vecnormalize.pkl``, a folder without ``spaces`` in its
+    config.json) is refused unless ``trust_pickle``."""
 
     name = "policy"
 
-    def __init__(self, model_path: Path, vecnorm_path: Path | None = None, config: dict | None = None):
+    def __init__(self, model_path: Path, vecnorm_path: Path | None = None, config: dict | None = None,
+                 trust_pickle: bool = False):
+        from .runfiles import RunFileError, check_archive, read_vecnormalize, refuse_pickle
+
         self.model_path = Path(model_path)
         self.config = config or {}
-        algo = self.config.get("algo")
-        if not zipfile.is_zipfile(self.model_path):
-            raise AgentError(f"corrupt policy file (not an SB3 zip archive): {self.model_path}")
-        import torch
-
-        torch.set_num_threads(1)  # tiny networks: threads only add overhead on shared cores
-        classes = [algo] if algo in ALGOS else list(ALGOS)
-        err = None
-        for a in classes:
-            try:
-                self.model = algo_class(a).load(str(self.model_path), device="cpu")
-                self.algo = a
-                break
-            except Exception as e:  # noqa: BLE001 - SB3 raises many kinds for a bad archive
-                err = e
-        else:
-            raise AgentError(f"cannot load policy {self.model_path}: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}")
-        self.obs_rms = None
-        if vecnorm_path is not None:
-            import pickle
-
-            try:
-                with open(vecnorm_path, "rb") as fh:
-                    vn = pickle.load(fh)
-                self.obs_rms = vn.obs_rms if getattr(vn, "norm_obs", False) else None
-                self.clip_obs = float(vn.clip_obs)
-                self.epsilon = float(vn.epsilon)
-            except Exception as e:  # noqa: BLE001
-                raise AgentError(f"corrupt normalisation file {vecnorm_path}: {type(e).__name__}") from None
+        try:
+            check_archive(self.model_path)
+            safe = "spaces" in self.config and self.config.get("algo") in ALGOS
+            if not safe:
+                refuse_pickle(f"{self.model_path} (no 'spaces' in its config.json: SB3's own loader, which unpickles)",
+                              trust_pickle)
+            self.model = self._load_safe() if safe else self._load_pickled()
+            self.obs_rms = None
+            if vecnorm_path is not None and Path(vecnorm_path).suffix in (".pkl", ".pickle"):
+                refuse_pickle(vecnorm_path, trust_pickle)
+                self._read_pickled_vecnormalize(vecnorm_path)
+            elif vecnorm_path is not None:
+                st = read_vecnormalize(vecnorm_path)
+                self.obs_rms = SimpleNamespace(**st["obs_rms"]) if st["norm_obs"] else None
+                self.clip_obs, self.epsilon = st["clip_obs"], st["epsilon"]
+        except RunFileError as e:
+            raise AgentError(str(e)) from None
         env_cfg = self.config.get("env_kwargs", {})
         self.obs_mode = env_cfg.get("obs_mode", None)
         self.frame_stack = int(self.config.get("frame_stack", 1) or 1)
@@ -367,6 +500,39 @@ class PolicyController(Controller):
         self.action_param = self.config.get("action_param", "affine") or "affine"
         self.residual_span = self.config.get("residual_span")  # None (older runs): RESIDUAL_SPAN
         self._amap = None
+
+    def _load_safe(self):
+        self.algo = self.config["algo"]
+        obs_space, act_space = spaces_from_record(self.config["spaces"])
+        model = build_model(self.config, _spaces_env(obs_space, act_space), inference=True)
+        check_archive_data(self.model_path, model)
+        restore_weights(model, self.model_path)
+        return model
+
+    def _load_pickled(self):
+        algo = self.config.get("algo")
+        err = None
+        for a in ([algo] if algo in ALGOS else list(ALGOS)):
+            try:
+                model = algo_class(a).load(str(self.model_path), device="cpu")
+                self.algo = a
+                return model
+            except Exception as e:  # noqa: BLE001 - SB3 raises many kinds for a bad archive
+                err = e
+        raise AgentError(f"cannot load policy {self.model_path}: {type(err).__name__}: "
+                         f"{str(err).splitlines()[0] if str(err) else ''}")
+
+    def _read_pickled_vecnormalize(self, path) -> None:
+        import pickle
+
+        try:
+            with open(path, "rb") as fh:
+                vn = pickle.load(fh)
+            self.obs_rms = vn.obs_rms if getattr(vn, "norm_obs", False) else None
+            self.clip_obs = float(vn.clip_obs)
+            self.epsilon = float(vn.epsilon)
+        except Exception as e:  # noqa: BLE001
+            raise AgentError(f"corrupt normalisation file {path}: {type(e).__name__}") from None
 
     def check_env(self, env) -> None:
         """Raise AgentError if the policy's observation/action shapes do not match ``env``."""
@@ -395,8 +561,17 @@ class PolicyController(Controller):
             self._amap.reset()
 
     def __call__(self, obs):
+        raw = np.asarray(obs, dtype=np.float32)
+        act = self.agent_output(raw)
+        if self._amap is None:
+            if self.action_param.startswith("residual:"):
+                raise AgentError("call check_env(env) before using a residual policy (it binds the base law)")
+            return agent_to_env_action(act, self.action_param, self.config.get("env_kwargs", {}).get("ct_range", (0.1, 10.0)))
+        return self._amap(act, raw)
+
+    def agent_output(self, obs):
+        """The policy's deterministic output u in [-1, 1] (before the action map) for raw observations."""
         obs = np.asarray(obs, dtype=np.float32)
-        raw = obs
         if self.obs_rms is not None:
             obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
                           -self.clip_obs, self.clip_obs).astype(np.float32)
@@ -407,13 +582,26 @@ class PolicyController(Controller):
             self._stack = np.concatenate([self._stack[..., d:], obs], axis=-1)
             obs = self._stack
         act, _ = self.model.predict(obs, deterministic=True)
-        if self._amap is None:
-            if self.action_param.startswith("residual:"):
-                raise AgentError("call check_env(env) before using a residual policy (it binds the base law)")
-            return agent_to_env_action(act, self.action_param, self.config.get("env_kwargs", {}).get("ct_range", (0.1, 10.0)))
-        return self._amap(act, raw)
+        return act
 
 
-def load_policy(path: str, axle: str, load: str) -> PolicyController:
+def load_policy(path: str, axle: str, load: str, trust_pickle: bool = False) -> PolicyController:
+    """``--policy PATH|pretrained`` as a controller; files listed in a ``SHA256SUMS`` of the policy's
+    folder or of its parent (``agents/pretrained/SHA256SUMS``) are verified before anything is read."""
+    from .runfiles import MANIFEST, RunFileError, check_regular, verify_manifest
+
     zp, vn, cfg = resolve_policy_path(path, axle, load)
-    return PolicyController(zp, vn, read_policy_config(cfg))
+    files = [f for f in (zp, vn, cfg) if f is not None]
+    try:
+        for f in files:
+            check_regular(f, 2**31, "policy file")
+        for folder in (zp.parent, zp.parent.parent):
+            if (folder / MANIFEST).exists():
+                verify_manifest(folder, files)
+                break
+        else:
+            if path == "pretrained":
+                raise RunFileError(f"{PRETRAINED_DIR / MANIFEST} is missing: the shipped agents cannot be verified")
+    except RunFileError as e:
+        raise AgentError(str(e)) from None
+    return PolicyController(zp, vn, read_policy_config(cfg), trust_pickle=trust_pickle)

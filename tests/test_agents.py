@@ -45,8 +45,8 @@ def smoke_run(tmp_path_factory):
 def test_train_smoke_end_to_end(smoke_run):
     out, p, wall = smoke_run
     assert wall < 180
-    for f in ("model.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize.pkl", "config.json",
-              "evaluations.npz", "eval_log.csv", "final_eval.json"):
+    for f in ("model.zip", "vecnormalize.json", "best_model.zip", "best_vecnormalize.json", "config.json",
+              "progress.json", "evaluations.npz", "eval_log.csv", "final_eval.json"):
         assert (out / f).is_file(), f
     assert any((out / "tb").rglob("events.out.tfevents.*"))
     cfg = json.loads((out / "config.json").read_text())

@@ -1,0 +1,167 @@
+"""Train an SB3 agent on TorsioRide-v0 (default: SAC, both axles suspended).
+
+    torsioride-train --axle both                      # (or python train.py) default agent and budget
+    torsioride-train --axle front --algo td3 --timesteps 200000 --out runs/td3_front
+    torsioride-train --resume runs/sac_both_unloaded_s0                  # continue an interrupted run
+    torsioride-train --resume runs/sac_both_unloaded_s0 --timesteps 100000  # train a finished one further
+
+Ctrl-C (SIGINT) or SIGTERM stops after the current step and saves the run (atomically), exit
+status 130 / 143; ``--resume DIR`` then continues it.  A non-empty run folder is refused unless
+``--resume`` or ``--overwrite``; a lock stops two trainings writing one folder.  The run folder
+(agents/experiment.py) holds model.zip + vecnormalize.json (final), best_model.zip +
+best_vecnormalize.json (best on the validation terrains), config.json, progress.json,
+evaluations.npz / eval_log.csv, final_eval.json, tb/ (TensorBoard) and, with
+--save-replay-buffer, replay_buffer.npz.  Training terrains use seeds < 10 000, the periodic
+evaluation 20 000 + k, the final table 10 000 + k (the evaluate terrains).  See docs/agents.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shlex
+import sys
+from pathlib import Path
+
+from torsioride_env.envs.core import AXLES  # the environment's own lists
+from torsioride_env.params import LOADS
+
+def parse_args(argv, prog: str = "torsioride-train"):
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 1)[1])
+    p.add_argument("--axle", default=None, help="suspended axle(s): front, rear or both (default both)")
+    p.add_argument("--algo", default=None, help="sac (default), td3 or ppo")
+    p.add_argument("--load", default=None, help="unloaded (default) or loaded")
+    p.add_argument("--speed-kmh", type=float, default=None, help="forward speed in km/h (default: the env's, 5)")
+    p.add_argument("--timesteps", type=float, default=None,
+                   help="environment steps (all vehicles counted); default: n_timesteps of the hyperparameter file "
+                        "(with --resume: the steps the run still has to do, or this many more)")
+    p.add_argument("--seed", type=int, default=0, help="run seed (network init, exploration, training terrains)")
+    p.add_argument("--n-envs", type=int, default=None, help="vehicles stepped together (default: hyperparameter file)")
+    p.add_argument("--out", default=None, help="run folder (default runs/ALGO_AXLE_LOAD_sSEED)")
+    p.add_argument("--hyperparams", default=None, help="zoo-style YAML file (default agents/hyperparams/ALGO.yml)")
+    p.add_argument("--resume", default=None, metavar="DIR", help="continue the run in this folder")
+    p.add_argument("--overwrite", action="store_true", help="replace the run files of an existing --out folder")
+    p.add_argument("--save-replay-buffer", action="store_true",
+                   help="SAC/TD3: save the replay buffer (replay_buffer.npz, large) so --resume continues with it")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="--resume an old-format (pickle) run folder: convert it first (agents.convert)")
+    p.add_argument("--episode-s", type=float, default=None, help="episode length in s (default: the env's)")
+    p.add_argument("--eval-freq", type=int, default=None, help="env steps between periodic evaluations")
+    p.add_argument("--eval-episodes", type=int, default=None, help="validation terrains per periodic evaluation")
+    p.add_argument("--final-episodes", type=int, default=4, help="evaluation terrains of the final table")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads (default 1: on 2 shared cores 1 thread is ~4x faster than 2); BLAS: 1")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p.parse_args(argv)
+
+
+def _check_numbers(args) -> str | None:
+    for name, v in (("--n-envs", args.n_envs), ("--eval-episodes", args.eval_episodes),
+                    ("--final-episodes", args.final_episodes), ("--eval-freq", args.eval_freq),
+                    ("--threads", args.threads)):
+        if v is not None and v < 1:
+            return f"{name} must be >= 1, got {v}"
+    if args.timesteps is not None and not (math.isfinite(args.timesteps) and 1 <= args.timesteps < 2**53):
+        return f"--timesteps must be a finite number >= 1, got {args.timesteps}"
+    for name, v in (("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            return f"{name} must be a finite number > 0, got {v}"
+    return None
+
+
+def _options(args, argv):
+    """(TrainOptions, None) or (None, error message)."""
+    from .experiment import TrainOptions
+    from .runfiles import read_json
+
+    resume_cfg = {}
+    if args.resume:
+        rp = Path(args.resume)
+        if not (rp / "config.json").is_file():
+            return None, f"--resume {args.resume!r}: not a run folder (no config.json)"
+        if args.out is not None and Path(args.out).resolve() != rp.resolve():
+            return None, "--resume continues the run in its own folder: do not give --out"
+        resume_cfg = read_json(rp / "config.json", "run configuration")
+        if not isinstance(resume_cfg, dict):
+            return None, f"--resume: corrupt {rp / 'config.json'} (not a JSON object)"
+        for k, v in (("axle", args.axle), ("algo", args.algo), ("load", args.load)):
+            if v is not None and v != resume_cfg.get(k):
+                return None, f"--resume: the run was trained with {k}={resume_cfg.get(k)!r}, not {v!r}"
+        if args.hyperparams or args.overwrite:
+            return None, "--resume keeps the run's hyperparameters and files: no --hyperparams or --overwrite"
+    axle = args.axle or resume_cfg.get("axle", "both")
+    algo = (args.algo or resume_cfg.get("algo", "sac")).lower()
+    load = args.load or resume_cfg.get("load", "unloaded")
+    if axle not in AXLES:
+        return None, f"unknown axle {axle!r}; choose from {', '.join(AXLES)}"
+    if load not in LOADS:
+        return None, f"unknown load {load!r}; choose from {', '.join(LOADS)}"
+    from .sb3 import ALGOS
+
+    if algo not in ALGOS:
+        return None, f"unknown algorithm {algo!r}; choose from {', '.join(ALGOS)}"
+    out = Path(args.resume or args.out or Path("runs") / f"{algo}_{axle}_{load}_s{args.seed}")
+    cmd = " ".join(shlex.quote(a) for a in [sys.executable, sys.argv[0], *argv])
+    return TrainOptions(axle=axle, algo=algo, load=load, out=out, resume=bool(args.resume), overwrite=args.overwrite,
+                        hyperparams=args.hyperparams, seed=args.seed, n_envs=args.n_envs,
+                        timesteps=None if args.timesteps is None else int(args.timesteps),
+                        speed_kmh=args.speed_kmh, episode_s=args.episode_s, eval_freq=args.eval_freq,
+                        eval_episodes=args.eval_episodes, final_episodes=args.final_episodes,
+                        progress_bar=not args.no_progress, save_replay_buffer=args.save_replay_buffer,
+                        trust_pickle=args.trust_pickle, command=cmd, resume_cfg=resume_cfg), None
+
+
+def check_writable(out: Path) -> str | None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise PermissionError(13, "Permission denied")
+    except OSError as e:
+        return f"cannot write to the run folder {str(out)!r}: {e.strerror or e}"
+    return None
+
+
+def main(argv=None, prog: str = "torsioride-train") -> int:
+    """The command line; returns the exit status (errors: one line on stderr, status 2)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+
+    def fail(msg: str, code: int = 2) -> int:
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        return code
+
+    args = parse_args(argv, prog)
+    err = _check_numbers(args)
+    if err:
+        return fail(err)
+    from .runfiles import Interrupted, RunFileError
+    from .sb3 import AgentError
+
+    try:
+        opts, err = _options(args, argv)
+        if err:
+            return fail(err)
+        err = check_writable(opts.out)
+        if err:
+            return fail(err)
+        import torch
+        from threadpoolctl import threadpool_limits
+
+        from .experiment import run
+
+        torch.set_num_threads(args.threads)  # the networks are small: 1 thread on 2 shared cores
+        with threadpool_limits(limits=1, user_api="blas"):  # the env's small products: 1 BLAS thread
+            return run(opts, prog)
+    except (AgentError, RunFileError) as e:
+        return fail(str(e))
+    except ValueError as e:  # bad environment kwargs (the env raises ValueError with the allowed values)
+        return fail(str(e).splitlines()[0] if str(e) else "ValueError")
+    except OSError as e:
+        return fail(f"{e.strerror or e}{': ' + str(e.filename) if e.filename else ''}")
+    except (KeyboardInterrupt, Interrupted):
+        return fail("interrupted (not saved)", 130)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
