@@ -121,6 +121,10 @@ def init_actor_output(model, zero_mean: bool = False, log_std: float | None = No
 def load_hyperparams(algo: str, path: str | os.PathLike | None = None, env_id: str = ENV_ID) -> dict:
     """The hyperparameters of ``env_id`` in a zoo-style YAML file (default agents/hyperparams/ALGO.yml)."""
     path = Path(path) if path else HYPERPARAMS_DIR / f"{algo}.yml"
+    if not path.exists():  # a shipped file by name (sac_clipped_start[.yml], agents/hyperparams/X.yml)
+        shipped = HYPERPARAMS_DIR / (path.name if path.suffix in (".yml", ".yaml") else f"{path.name}.yml")
+        if shipped.is_file():
+            path = shipped
     try:
         with open(path) as fh:
             data = yaml.safe_load(fh)
