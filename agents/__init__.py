@@ -7,6 +7,11 @@
   loaded policies as controllers (:func:`load_policy`, VecNormalize statistics applied).
 * :mod:`agents.vec` - the native vector env as an SB3 VecEnv (same-step autoreset, seeds).
 * :mod:`agents.evaluation` - fixed evaluation terrains, metrics, the comparison table.
+* :mod:`agents.experiment` - one training run (rl-zoo3 ExperimentManager shape), crash-safe.
+* :mod:`agents.runfiles` - safe run-folder files (atomic writes, JSON statistics, manifest, lock).
+* :mod:`agents.convert` - old (pickle) run folders to the safe format.
+* :mod:`agents.train_cli`, :mod:`agents.evaluate_cli` - ``torsioride-train`` / ``torsioride-evaluate``
+  (``train.py`` / ``evaluate.py`` call them).
 
 See docs/agents.md.
 """
@@ -16,8 +21,9 @@ from .controllers import BUILTIN, CLASSIC, Controller, ConstantController, make_
 __all__ = ["BUILTIN", "CLASSIC", "Controller", "ConstantController", "make_controller", "load_policy"]
 
 
-def load_policy(path: str, axle: str, load: str = "unloaded"):
-    """An SB3 run folder / model .zip / ``"pretrained"`` as a controller (lazy: imports SB3)."""
+def load_policy(path: str, axle: str, load: str = "unloaded", trust_pickle: bool = False):
+    """An SB3 run folder / model .zip / ``"pretrained"`` as a controller (lazy: imports SB3).
+    Weights only, nothing from the folder is executed; pickled files need ``trust_pickle``."""
     from .sb3 import load_policy as _lp
 
-    return _lp(path, axle, load)
+    return _lp(path, axle, load, trust_pickle=trust_pickle)

@@ -185,6 +185,34 @@ def save_model(model, path) -> None:
     atomic_write(path, buf.getvalue())
 
 
+# ----------------------------------------------------------------------------- spaces as JSON
+def spaces_record(model) -> dict:
+    """The observation and action spaces the policy sees (after frame stacking), for config.json."""
+    def box(sp):
+        return {"shape": list(sp.shape), "dtype": str(sp.dtype),
+                "low": np.asarray(sp.low, np.float64).ravel().tolist(),
+                "high": np.asarray(sp.high, np.float64).ravel().tolist()}
+
+    return {"observation_space": box(model.observation_space), "action_space": box(model.action_space)}
+
+
+def spaces_from_record(rec: dict):
+    from gymnasium import spaces
+
+    try:
+        out = []
+        for k in ("observation_space", "action_space"):
+            r = rec[k]
+            shape = tuple(int(n) for n in r["shape"])
+            dtype = np.dtype(r["dtype"])
+            low = np.asarray(r["low"], np.float64).astype(dtype).reshape(shape)
+            high = np.asarray(r["high"], np.float64).astype(dtype).reshape(shape)
+            out.append(spaces.Box(low, high, shape, dtype=dtype))
+    except (KeyError, TypeError, ValueError) as e:
+        raise RunFileError(f"corrupt 'spaces' entry in the run's config.json: {e}") from None
+    return tuple(out)
+
+
 # ----------------------------------------------------------------------------- VecNormalize as JSON
 def _rms_state(rms) -> dict:
     return {"mean": np.asarray(rms.mean, np.float64).tolist(), "var": np.asarray(rms.var, np.float64).tolist(),

@@ -1,15 +1,21 @@
 """Stable-Baselines3 agents: hyperparameters (rl-baselines3-zoo style), training environments
 and loaded policies wrapped as ordinary obs -> action controllers.
 
-Run folder (written by ``train.py``)::
+Run folder (written by ``train.py`` / :mod:`agents.experiment`; every file atomically)::
 
-    config.json             exact configuration, hyperparameters, command line, versions
-    model.zip               final model              vecnormalize.pkl       its VecNormalize stats
-    best_model.zip          best on validation seeds best_vecnormalize.pkl  stats saved with it
+    config.json             exact configuration, hyperparameters, spaces, command line, versions
+    progress.json           steps done, best validation return, replay-buffer record
+    model.zip               final model              vecnormalize.json       its VecNormalize stats
+    best_model.zip          best on validation seeds best_vecnormalize.json  stats saved with it
     evaluations.npz         EvalCallback log (timesteps, per-episode returns / lengths)
-    eval_log.csv            the same plus the validation A(8) at each evaluation
+    eval_log.csv            one line per periodic evaluation
     final_eval.json         agent vs passive on the evaluation terrains (the printed table)
     tb/                     TensorBoard logs
+
+Loading never runs code from the folder: the model is rebuilt from config.json
+(:func:`build_model`) and only its weights are read from the archive (:func:`restore_weights`,
+``load_from_zip_file(load_data=False)``, ``torch.load(weights_only=True)``); pickled files of the
+old format are refused unless ``trust_pickle`` (convert them: ``python -m agents.convert``).
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import numpy as np
 import yaml
 
 from .controllers import Controller, _attr, env_action_dim, env_config
+from .runfiles import spaces_from_record, spaces_record  # noqa: F401 (config.json's "spaces")
 
 ALGOS = ("sac", "td3", "ppo")
 DEFAULT_ALGO = "sac"
@@ -320,33 +327,6 @@ def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 
 
 
 # ----------------------------------------------------------------------------- models from config.json
-def spaces_record(model) -> dict:
-    """The observation and action spaces the policy sees (after frame stacking), for config.json."""
-    def box(sp):
-        return {"shape": list(sp.shape), "dtype": str(sp.dtype),
-                "low": np.asarray(sp.low, np.float64).ravel().tolist(),
-                "high": np.asarray(sp.high, np.float64).ravel().tolist()}
-
-    return {"observation_space": box(model.observation_space), "action_space": box(model.action_space)}
-
-
-def spaces_from_record(rec: dict):
-    from gymnasium import spaces
-
-    try:
-        out = []
-        for k in ("observation_space", "action_space"):
-            r = rec[k]
-            shape = tuple(int(n) for n in r["shape"])
-            dtype = np.dtype(r["dtype"])
-            low = np.asarray(r["low"], np.float64).astype(dtype).reshape(shape)
-            high = np.asarray(r["high"], np.float64).astype(dtype).reshape(shape)
-            out.append(spaces.Box(low, high, shape, dtype=dtype))
-    except (KeyError, TypeError, ValueError) as e:
-        raise AgentError(f"corrupt 'spaces' entry in the run's config.json: {e}") from None
-    return tuple(out)
-
-
 def _spaces_env(obs_space, act_space):
     """A VecEnv with the given spaces that is never stepped: only to build a model for inference."""
     import gymnasium as gym
