@@ -132,11 +132,12 @@ def load_hyperparams(algo: str, path: str | os.PathLike | None = None, env_id: s
         shipped = HYPERPARAMS_DIR / (path.name if path.suffix in (".yml", ".yaml") else f"{path.name}.yml")
         if shipped.is_file():
             path = shipped
+    from .runfiles import MAX_JSON_BYTES, RunFileError, read_bytes
+
     try:
-        with open(path) as fh:
-            data = yaml.safe_load(fh)
-    except FileNotFoundError:
-        raise AgentError(f"hyperparameter file not found: {path}") from None
+        data = yaml.safe_load(read_bytes(path, MAX_JSON_BYTES, "hyperparameter file"))
+    except RunFileError as e:
+        raise AgentError(str(e)) from None
     except (yaml.YAMLError, OSError) as e:
         raise AgentError(f"cannot read hyperparameter file {path}: {str(e).splitlines()[0]}") from None
     if not isinstance(data, dict) or env_id not in data or not isinstance(data[env_id], dict):
