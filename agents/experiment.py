@@ -21,12 +21,12 @@ Terrain seeds: training < 10 000, periodic evaluation 20 000 + k, final table 10
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import shutil
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -249,7 +249,7 @@ class ExperimentManager:
         gamma = float(c["hyperparams"].get("gamma", 0.99))
         if norm_kw:
             self.train_env = VecNormalize(self.train_env, gamma=gamma, **norm_kw)
-            if self.opts.resume and (self.out / "vecnormalize.json").is_file():
+            if self.opts.resume:  # the statistics the model was trained with (read_json: missing -> one line)
                 apply_vecnormalize(self.train_env, read_vecnormalize(self.out / "vecnormalize.json"))
             self.eval_env = VecNormalize(self.eval_env, training=False, norm_obs=self.train_env.norm_obs,
                                          norm_reward=False, clip_obs=self.train_env.clip_obs, gamma=gamma)
@@ -303,7 +303,8 @@ class ExperimentManager:
     def learn(self) -> int | None:
         """Train; returns the signal number if SIGINT/SIGTERM stopped the run (already saved), else None."""
         self.saving = False
-        handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        main_thread = threading.current_thread() is threading.main_thread()  # signals: main thread only
+        handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
         try:
             self.steps0 = self.model.num_timesteps
             self.write_config()

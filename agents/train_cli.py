@@ -89,8 +89,10 @@ def _options(args, argv):
         for k, v in (("axle", args.axle), ("algo", args.algo), ("load", args.load)):
             if v is not None and v != resume_cfg.get(k):
                 return None, f"--resume: the run was trained with {k}={resume_cfg.get(k)!r}, not {v!r}"
-        if args.hyperparams or args.overwrite:
-            return None, "--resume keeps the run's hyperparameters and files: no --hyperparams or --overwrite"
+        given = [n for n, v in (("--hyperparams", args.hyperparams), ("--overwrite", args.overwrite or None),
+                                ("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)) if v is not None]
+        if given:
+            return None, f"--resume keeps the run's hyperparameters, environment and files: no {', '.join(given)}"
     axle = args.axle or resume_cfg.get("axle", "both")
     algo = (args.algo or resume_cfg.get("algo", "sac")).lower()
     load = args.load or resume_cfg.get("load", "unloaded")

@@ -64,8 +64,7 @@ def test_train_resume(smoke_run, tmp_path):
     out, _, _ = smoke_run
     run_dir = tmp_path / "resume"
     shutil.copytree(out, run_dir)
-    p = run("train.py", "--resume", run_dir, "--timesteps", 400, "--final-episodes", 1, "--episode-s", 1,
-            timeout=180)
+    p = run("train.py", "--resume", run_dir, "--timesteps", 400, "--final-episodes", 1, timeout=180)
     assert p.returncode == 0, p.stderr[-3000:]
     cfg = json.loads((run_dir / "config.json").read_text())
     assert len(cfg["history"]) == 2 and cfg["total_timesteps"] >= 2400

@@ -44,6 +44,7 @@ TINY = """TorsioRide-v0:
   n_eval_episodes: 1
 """
 FAST = ("--final-episodes", "1", "--episode-s", "1", "--no-progress")
+RESUME_FAST = ("--final-episodes", "1", "--no-progress")  # a resumed run keeps its environment
 
 
 class Payload:
@@ -311,7 +312,7 @@ def test_convert_old_format(tiny_run, tmp_path, capsys):
 def test_resume_old_format_needs_trust(tiny_run, tmp_path, capsys):
     old = tmp_path / "old"
     _make_old_format(tiny_run, old)
-    rc, out, err = train("--resume", old, "--timesteps", 50, *FAST, capsys=capsys)
+    rc, out, err = train("--resume", old, "--timesteps", 50, *RESUME_FAST, capsys=capsys)
     assert rc == 2 and "agents.convert" in one_error_line(err)
 
 
@@ -356,7 +357,7 @@ def test_resume_keeps_the_better_best_model(tiny_run, tmp_path, capsys):
     (run / "progress.json").write_text(json.dumps(prog))
     best = hashlib.sha256((run / "best_model.zip").read_bytes()).hexdigest()
     n_eval = len((run / "eval_log.csv").read_text().splitlines())
-    rc, out, err = train("--resume", run, "--timesteps", 100, *FAST, capsys=capsys)
+    rc, out, err = train("--resume", run, "--timesteps", 100, *RESUME_FAST, capsys=capsys)
     assert rc == 0, err
     assert "resumed with the replay buffer (200 transitions" in out
     assert len((run / "eval_log.csv").read_text().splitlines()) > n_eval  # an evaluation happened ...
@@ -371,11 +372,11 @@ def test_truncated_replay_buffer_detected(tiny_run, tmp_path, capsys):
     run = copy_run(tiny_run, tmp_path / "run")
     rb = run / "replay_buffer.npz"
     rb.write_bytes(rb.read_bytes()[: rb.stat().st_size // 2])
-    rc, out, err = train("--resume", run, "--timesteps", 50, *FAST, capsys=capsys)
+    rc, out, err = train("--resume", run, "--timesteps", 50, *RESUME_FAST, capsys=capsys)
     assert rc == 2 and "truncated" in one_error_line(err)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)])
 def test_signal_saves_and_resume_continues(sig, tiny_yml, tmp_path):
     run = tmp_path / "run"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -397,7 +398,7 @@ def test_signal_saves_and_resume_continues(sig, tiny_yml, tmp_path):
     assert json.loads((run / "config.json").read_text())["history"][-1]["interrupted"]
     done = prog["num_timesteps"]
     # --resume continues from there (here: 100 more steps, not the remaining ~99 700)
-    rc = train("--resume", run, "--timesteps", 100, *FAST)
+    rc = train("--resume", run, "--timesteps", 100, *RESUME_FAST)
     assert rc == 0
     prog = json.loads((run / "progress.json").read_text())
     assert prog["num_timesteps"] == done + 100 and prog["complete"]
@@ -413,10 +414,12 @@ def test_cli_errors_one_line(tiny_run, tiny_yml, tmp_path, capsys):
     bad.write_text(TINY + "  learning_rat: 0.1\n")
     rc, _, err = train("--hyperparams", bad, "--out", tmp_path / "y", *FAST, capsys=capsys)
     assert rc == 2 and "unknown hyperparameter key(s) 'learning_rat'" in one_error_line(err)
+    rc, _, err = train("--resume", tiny_run, "--episode-s", 2, capsys=capsys)
+    assert rc == 2 and "no --episode-s" in one_error_line(err)
     for name, content in (("model.zip", b"garbage"), ("progress.json", b"{not json"), ("config.json", b"[1, 2")):
         run = copy_run(tiny_run, tmp_path / f"corrupt_{name}")
         (run / name).write_bytes(content)
-        rc, _, err = train("--resume", run, "--timesteps", 50, *FAST, capsys=capsys)
+        rc, _, err = train("--resume", run, "--timesteps", 50, *RESUME_FAST, capsys=capsys)
         assert rc == 2 and "corrupt" in one_error_line(err), (name, err)
 
 
