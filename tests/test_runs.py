@@ -295,6 +295,8 @@ def test_convert_old_format(tiny_run, tmp_path, capsys):
     pos = _make_old_format(tiny_run, old)
     with pytest.raises(AgentError, match="pickle"):
         load_policy(str(old), "both", "unloaded")
+    trusted = load_policy(str(old), "both", "unloaded", trust_pickle=True)  # the explicit opt-in still works
+    assert trusted.obs_rms is not None and trusted.algo == "sac"
     assert convert_main([str(old)]) == 2
     assert "--trust-pickle" in one_error_line(capsys.readouterr().err)
     assert convert_main([str(old), "--trust-pickle"]) == 0
@@ -306,6 +308,7 @@ def test_convert_old_format(tiny_run, tmp_path, capsys):
     new, ref = load_policy(str(old), "both", "unloaded"), load_policy(str(tiny_run), "both", "unloaded")
     obs = np.random.default_rng(0).standard_normal((64, new.model.observation_space.shape[0])).astype(np.float32)
     np.testing.assert_array_equal(new.agent_output(obs), ref.agent_output(obs))
+    np.testing.assert_array_equal(trusted.agent_output(obs), ref.agent_output(obs))
     assert convert_main([str(old), "--trust-pickle"]) == 0 and "already in the safe format" in capsys.readouterr().out
 
 
