@@ -132,9 +132,10 @@ def load_weights(path) -> tuple[dict, dict | None]:
     return params, pt_vars
 
 
-def refuse_pickle(path, trust_pickle: bool) -> None:
+def refuse_pickle(path, trust_pickle: bool, reason: str = "is a pickle file") -> None:
+    """RunFileError (one line, how to convert) unless the user trusts pickled content."""
     if not trust_pickle:
-        raise RunFileError(f"{path} is a pickle file, which can run arbitrary code when loaded; refused "
+        raise RunFileError(f"{path} {reason}, which can run arbitrary code when loaded; refused "
                            f"(convert the folder with 'python -m agents.convert DIR --trust-pickle', "
                            f"or pass --trust-pickle if you trust its origin)")
 

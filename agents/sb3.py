@@ -463,14 +463,16 @@ class PolicyController(Controller):
         self.config = config or {}
         try:
             check_archive(self.model_path)
+            pickled_vn = vecnorm_path is not None and Path(vecnorm_path).suffix in (".pkl", ".pickle")
+            if pickled_vn:
+                refuse_pickle(vecnorm_path, trust_pickle)
             safe = "spaces" in self.config and self.config.get("algo") in ALGOS
             if not safe:
-                refuse_pickle(f"{self.model_path} (no 'spaces' in its config.json: SB3's own loader, which unpickles)",
-                              trust_pickle)
+                refuse_pickle(self.model_path, trust_pickle, "has no config.json with 'algo' and 'spaces' (old format): "
+                              "only SB3's own loader can read it, and it unpickles the archive's data")
             self.model = self._load_safe() if safe else self._load_pickled()
             self.obs_rms = None
-            if vecnorm_path is not None and Path(vecnorm_path).suffix in (".pkl", ".pickle"):
-                refuse_pickle(vecnorm_path, trust_pickle)
+            if pickled_vn:
                 self._read_pickled_vecnormalize(vecnorm_path)
             elif vecnorm_path is not None:
                 st = read_vecnormalize(vecnorm_path)
