@@ -466,3 +466,23 @@ def test_clis_pin_blas_threads(monkeypatch, capsys):
     monkeypatch.setattr(evaluate_cli, "evaluate", fake)
     assert evaluate("--controller", "passive", capsys=capsys)[0] == 0
     assert seen["blas"] and set(seen["blas"]) == {1}
+
+
+@pytest.mark.parametrize("algo", ["td3", "ppo"])
+def test_safe_loading_other_algorithms(algo, tmp_path):
+    """TD3 and PPO archives load through the same weights-only path with identical actions."""
+    from agents.runfiles import save_model, spaces_record
+    from agents.sb3 import PolicyController, _spaces_env, build_model, spaces_from_record
+
+    hp = {"policy": "MlpPolicy", "policy_kwargs": "dict(net_arch=[8, 8])", "learning_rate": 0.001}
+    hp.update({"buffer_size": 100, "noise_type": "normal", "noise_std": 0.1} if algo == "td3" else {"n_steps": 16, "batch_size": 16})
+    obs_sp, act_sp = spaces_from_record({
+        "observation_space": {"shape": [6], "dtype": "float32", "low": [-10.0] * 6, "high": [10.0] * 6},
+        "action_space": {"shape": [2], "dtype": "float32", "low": [-1.0] * 2, "high": [1.0] * 2}})
+    cfg = {"algo": algo, "hyperparams": hp}
+    model = build_model(cfg, _spaces_env(obs_sp, act_sp), seed=3)
+    save_model(model, tmp_path / "model.zip")
+    pol = PolicyController(tmp_path / "model.zip", None, {**cfg, "spaces": spaces_record(model)})
+    obs = np.random.default_rng(2).standard_normal((32, 6)).astype(np.float32)
+    np.testing.assert_array_equal(pol.agent_output(obs), model.predict(obs, deterministic=True)[0])
+    assert np.ptp(pol.agent_output(obs)) > 0
