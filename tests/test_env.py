@@ -136,11 +136,10 @@ def test_bad_kwargs_name_allowed_values():
 
 
 def test_episode_length_consistency():
-    # registered max_episode_steps 3000 != 100: the unwrapped env cannot see the TimeLimit, so the
-    # mismatch is reported when the episode runs past its terrain record
+    # the environment truncates itself at episode_s; stepping on past it asks for a reset
     env = gym.make("TorsioRide-v0", episode_s=1.0, preroll_s=0.1)
     env.reset(seed=0)
-    with pytest.raises(RuntimeError, match="max_episode_steps"):
+    with pytest.raises(RuntimeError, match="call reset"):
         for _ in range(101):
             env.step(env.action_space.sample())
     env = gym.make("TorsioRide-v0", episode_s=1.0, max_episode_steps=100, preroll_s=0.1)
@@ -149,7 +148,8 @@ def test_episode_length_consistency():
         _, _, te, tr, _ = env.step(env.action_space.sample())
     assert tr and not te
     with pytest.raises(ValueError):
-        gym.make_vec("TorsioRide-v0", num_envs=2, vectorization_mode="vector_entry_point", episode_s=10.0)
+        gym.make_vec("TorsioRide-v0", num_envs=2, vectorization_mode="vector_entry_point", episode_s=10.0,
+                     max_episode_steps=50)
 
 
 # ---------------------------------------------------------------- 5. vector == single

@@ -416,3 +416,83 @@ def test_front_rear_cross_correlation_peak(welch_case):
     xc = np.fft.irfft(np.conj(np.fft.rfft(x, nfft)) * np.fft.rfft(y, nfft), nfft)
     lag = int(np.argmax(xc[: n // 2]))
     assert abs(lag * rec.dt - rec.delay) <= rec.dt
+
+
+# ---------------------------------------------------------------------------
+# Chunked synthesis (TerrainStream): statistics of a streamed record vs the target
+# ---------------------------------------------------------------------------
+
+STREAM_L, STREAM_O = 4000, 3000  # 40 s blocks, 30 s cross-fade at 100 Hz (the environment's)
+
+
+def _stream(spec, v, seconds, seed, dt=DT, L=STREAM_L, O=STREAM_O):
+    s = tr.TerrainStream(spec, v, dt, WHEELBASE, np.random.default_rng(seed), L, O)
+    zs, zds, blocks = [], [], []
+    n = 0
+    while n < seconds / dt:
+        z, zd = s.next_block()
+        blocks.append((z, zd))
+        zs.append(z[:-1])
+        zds.append(zd[:-1])
+        n += len(z) - 1
+    return np.concatenate(zs), np.concatenate(zds), blocks, s
+
+
+@pytest.fixture(scope="module")
+def stream_case():
+    spec, v = TerrainSpec(), kmh_to_ms(5.0)
+    z, zd, _, s = _stream(spec, v, 2 * 3600.0, 31)
+    f, pxx = signal.welch(z.T, fs=FS, nperseg=NPERSEG)
+    _, c_lr = signal.csd(z[:, FL], z[:, FR], fs=FS, nperseg=NPERSEG)
+    _, c_fr = signal.csd(z[:, FL], z[:, RL], fs=FS, nperseg=NPERSEG)
+    return dict(spec=spec, v=v, z=z, f=f, pxx=pxx, c_lr=c_lr, c_fr=c_fr, tau=s.tau_s * DT)
+
+
+def test_stream_psd_matches_target(stream_case):
+    c = stream_case
+    target = temporal_psd(c["spec"], c["f"], c["v"])
+    for ch in range(4):
+        dev = _psd_band_deviation(c["f"], c["pxx"][ch], target)
+        assert dev < PSD_RTOL, (tr.WHEELS[ch], dev)
+    wrong = temporal_psd(TerrainSpec(alpha=c["spec"].alpha * 1.3), c["f"], c["v"])
+    assert _psd_band_deviation(c["f"], c["pxx"][FL], wrong) > PSD_RTOL  # the check is sensitive
+
+
+def test_stream_coherency_and_delay(stream_case):
+    c = stream_case
+    f, pxx = c["f"], c["pxx"]
+    s = temporal_psd(c["spec"], f, c["v"])
+    g = temporal_coherency(c["spec"], f, c["v"])
+    for lo, hi, m in _bands(f):
+        est = c["c_lr"][m].real.mean() / np.sqrt(pxx[FL, m].mean() * pxx[FR, m].mean())
+        assert abs(est - (g[m] * s[m]).mean() / s[m].mean()) < COH_ATOL, (lo, hi)
+    m = (f >= EDGES[0]) & (f <= EDGES[-1])
+    resid = np.angle(c["c_fr"][m] * np.exp(2j * np.pi * f[m] * c["tau"]))
+    assert np.max(np.abs(resid)) < PHASE_ATOL
+
+
+def test_stream_is_seamless_and_reproducible():
+    """Consecutive blocks share their boundary sample; zdot is the derivative of z across the
+    cross-fades as well as inside the blocks (a smooth spec, so that the trapezoidal rule is
+    accurate; without the cross-fade's theta' term the check fails); the variance in the
+    cross-fades is that of the blocks; same seed, same stream."""
+    spec, v = TerrainSpec(n_max=1.0), kmh_to_ms(5.0)
+    z, zd, blocks, s = _stream(spec, v, 3600.0, 5)
+    for (za, zda), (zb, zdb) in zip(blocks[:-1], blocks[1:]):
+        np.testing.assert_array_equal(za[-1], zb[0])
+        np.testing.assert_array_equal(zda[-1], zdb[0])
+    err = np.abs(np.diff(z, axis=0) / DT - 0.5 * (zd[1:] + zd[:-1]))
+    k = np.arange(len(err)) % STREAM_L
+    fade = k < STREAM_O + int(np.ceil(s.tau_s))  # front and rear cross-fades
+    scale = zd.std(axis=0)
+    assert (err[~fade].max(axis=0) < 2e-3 * scale).all()
+    assert (err[fade].max(axis=0) < 2e-3 * scale).all(), (err[fade].max(axis=0), scale)
+    # the theta' term is what makes zdot the derivative in the cross-fades
+    th_dot = np.pi / (STREAM_O * DT)  # its largest value
+    assert th_dot * z.std(axis=0).min() > 10 * 2e-3 * scale.max()
+    kz = np.arange(len(z)) % STREAM_L
+    in_fade = (kz > 0) & (kz < STREAM_O)
+    np.testing.assert_allclose(z[in_fade].var(axis=0), z[~in_fade].var(axis=0), rtol=0.25)  # 90 cross-fades
+    z2, zd2, _, _ = _stream(spec, v, 200.0, 5)
+    np.testing.assert_array_equal(z2, z[:len(z2)])
+    np.testing.assert_array_equal(zd2, zd[:len(zd2)])

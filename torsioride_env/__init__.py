@@ -17,7 +17,7 @@ def _register() -> None:
         id="TorsioRide-v0",
         entry_point="torsioride_env.envs:TorsioRideEnv",
         vector_entry_point="torsioride_env.envs:TorsioRideVectorEnv",
-        max_episode_steps=3000,  # = episode_s / control_period = 30 s / 10 ms
+        # no max_episode_steps: the environment truncates itself at episode_s (30 s = 3000 steps)
         kwargs={"axle": "both", "load": "unloaded", "speed_kmh": 5.0},
     )
 

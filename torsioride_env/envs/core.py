@@ -71,6 +71,15 @@ GJ_MIN_ROWS = 64
 #: control steps per product of the passive pre-roll
 PREROLL_BLOCK = 10
 OBS_CLIP = 10.0  # every scaled observation entry lies in [-OBS_CLIP, OBS_CLIP]
+#: most internal steps per control period (control_period / dt): the fused step's matrices grow
+#: as its square and their build as its cube (64: 34 s and 600 MB; 20: ~3 s)
+N_SUB_MAX = 20
+#: terrain buffer per vehicle, s: a record (pre-roll + episode) up to this long is synthesised in
+#: one piece at reset; longer or unbounded episodes stream blocks of this length
+#: (terrain.TerrainStream), so the memory per vehicle does not grow with the episode length
+TERRAIN_BLOCK_S = 40.0
+#: cross-fade between consecutive terrain blocks, s (terrain.TerrainStream)
+TERRAIN_CROSSFADE_S = 30.0
 
 # fixed observation scales (SI unit per 1.0 of observation)
 SCALE_ACC = 5.0  # m/s^2 (seat accelerometer and ISO filter outputs)
@@ -114,7 +123,7 @@ class RideConfig:
     roughness: float | terrain.TerrainSpec = 1.0
     control_period: float = 0.01
     dt: float = 0.005
-    episode_s: float = 30.0
+    episode_s: float | None = 30.0
     preroll_s: float = 5.0
     ct_range: tuple[float, float] = (0.1, 10.0)
     actuator_lag: float = 0.015
@@ -142,15 +151,16 @@ class RideConfig:
                                     allowed=" in [0.001, 0.1] s"))
         set_("dt", _num("dt", self.dt, 0.0, 0.02, lo_open=True, allowed=" in (0, 0.02] s"))
         ratio = self.control_period / self.dt
-        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-            raise ValueError(f"control_period ({self.control_period}) must be a positive integer multiple of dt "
-                             f"({self.dt})")
-        set_("episode_s", _num("episode_s", self.episode_s, self.control_period, 3600.0,
-                               allowed=" in [control_period, 3600] s"))
-        steps = self.episode_s / self.control_period
-        if abs(steps - round(steps)) > 1e-9 * steps:
-            raise ValueError(f"episode_s ({self.episode_s}) must be an integer multiple of control_period "
-                             f"({self.control_period})")
+        if abs(ratio - round(ratio)) > 1e-9 * ratio or not 1 <= round(ratio) <= N_SUB_MAX:
+            raise ValueError(f"control_period ({self.control_period}) must be an integer multiple of dt "
+                             f"({self.dt}) between 1 and {N_SUB_MAX} times dt")
+        if self.episode_s is not None:
+            set_("episode_s", _num("episode_s", self.episode_s, self.control_period, None,
+                                   allowed=" (>= control_period, s) or None (unbounded)"))
+            steps = self.episode_s / self.control_period
+            if abs(steps - round(steps)) > 1e-9 * steps:
+                raise ValueError(f"episode_s ({self.episode_s}) must be an integer multiple of control_period "
+                                 f"({self.control_period})")
         set_("preroll_s", _num("preroll_s", self.preroll_s, 0.0, 600.0, allowed=" in [0, 600] s"))
         pr = self.preroll_s / self.control_period
         if abs(pr - round(pr)) > 1e-9 * max(pr, 1):
@@ -174,8 +184,9 @@ class RideConfig:
         return int(round(self.control_period / self.dt))
 
     @property
-    def episode_steps(self) -> int:
-        return int(round(self.episode_s / self.control_period))
+    def episode_steps(self) -> int | None:
+        """Control steps of an episode (None: unbounded)."""
+        return None if self.episode_s is None else int(round(self.episode_s / self.control_period))
 
     @property
     def preroll_steps(self) -> int:
@@ -202,10 +213,11 @@ class BatchState:
     """Per-vehicle arrays (rows = vehicles)."""
 
     x: np.ndarray
-    W: np.ndarray  # terrain samples (rows, T, 8)
-    U: np.ndarray  # per control step: its g + 1 terrain samples (K, rows, 8 (g + 1)), time-major, so
-    # that a step of a batch reads one contiguous block
+    W: np.ndarray  # terrain samples of the current block (rows, T, 8)
+    U: np.ndarray  # per control step of the block: its g + 1 terrain samples (K, rows, 8 (g + 1)),
+    # time-major, so that a step of a batch reads one contiguous block; step k is U[k % K]
     k: np.ndarray  # control steps since the start of the record (pre-roll included)
+    kend: np.ndarray  # control step at which the row's terrain block ends (RideCore._refill)
     ep: np.ndarray  # control steps since the episode start
     c_app: np.ndarray  # applied damping per link (N m s/rad), lag state
     a_prev: np.ndarray  # previous action (float64)
@@ -217,6 +229,16 @@ class BatchState:
     wid: bool = False  # wrow is 0, 1, .. rows - 1
     n: int = 0  # real rows (a single vehicle carries one mirrored dummy row)
     work: dict = field(default_factory=dict)  # work arrays by row count (RideCore._work)
+    streams: list = field(default_factory=list)  # terrain.TerrainStream per terrain row (None: one piece)
+
+    def __getstate__(self):
+        """Copies (copy.deepcopy, pickle) leave out the work arrays, whose views share memory (the
+        state x is one of them): the copy builds its own on its first step and continues exactly
+        like the original."""
+        d = dict(self.__dict__)
+        d["work"] = {}
+        d["x"] = np.array(self.x)
+        return d
 
 
 class RideCore:
@@ -310,8 +332,13 @@ class RideCore:
         self.a_passive64 = self.a_passive.astype(np.float64)
         self.unit_slope = 2.0 / (self.ct_max - self.ct_min)
         self.w_comfort = -np.array([1.96, 1.96, 1.0]) / cfg.a_ref ** 2  # (1.4^2, 1.4^2, 1) / a_ref^2
-        self.n_record = (cfg.preroll_steps + cfg.episode_steps) * g + 1
-        self.n_control = cfg.preroll_steps + cfg.episode_steps
+        # terrain: the whole record in one piece when it fits in a block, else a stream of blocks
+        total = None if cfg.episode_steps is None else cfg.preroll_steps + cfg.episode_steps
+        block = max(int(round(TERRAIN_BLOCK_S / cfg.control_period)), 1)
+        self.one_piece = total is not None and total <= block
+        self.n_control = total if self.one_piece else block  # control steps of a terrain block
+        self.n_record = self.n_control * g + 1
+        self.n_crossfade = max(1, min(int(round(TERRAIN_CROSSFADE_S / cfg.dt)), self.n_record // 2))
         self.ct_min_bars = np.repeat(self.ct_min, 2)
         self.eye_nb = np.eye(self.nb)
         # python-float copies for single_result
@@ -329,6 +356,13 @@ class RideCore:
                                      [self.lag_mean, self.lag_end]])
         self.post_K = np.concatenate([self.inv_scale, self.ct_min, self.unit_slope, self.w_comfort,
                                       [self.inv_nl, self.a8_factor, OBS_CLIP]])
+
+    # a core is immutable once built: copies share it, pickles rebuild it from its configuration
+    def __deepcopy__(self, memo):
+        return self
+
+    def __reduce__(self):
+        return (RideCore, (self.cfg, self.kernel))
 
     # ------------------------------------------------------------------ fused control step
     def _build_fused(self):
@@ -557,19 +591,20 @@ class RideCore:
         return BatchState(
             x=np.zeros((R, self.ns)), W=np.zeros((R, self.n_record, 8)),
             U=np.zeros((self.n_control, R, self.nu)), k=np.zeros(R, dtype=np.int64),
+            kend=np.full(R, self.n_control, dtype=np.int64), streams=[None] * R,
             ep=np.zeros(R, dtype=np.int64), c_app=np.tile(self.ct_nom, (R, 1)),
             a_prev=np.tile(self.a_passive.astype(np.float64), (R, 1)), acc_w=np.zeros((R, 10)),
             acc_travel=np.zeros(R), acc_power=np.zeros(R), seed=[None] * R,
             wrow=np.arange(R) if rows > 1 else np.zeros(R, dtype=np.int64), wid=rows > 1, n=rows)
 
-    _ARRAYS = ("x", "k", "ep", "c_app", "a_prev", "acc_w", "acc_travel", "acc_power")
+    _ARRAYS = ("x", "k", "kend", "ep", "c_app", "a_prev", "acc_w", "acc_travel", "acc_power")
 
     def gather(self, st: BatchState, rows) -> BatchState:
         rr = np.asarray(rows)
         if len(rr) == 1:
             rr = np.array([rr[0], rr[0]])
         return BatchState(W=st.W, U=st.U, wrow=st.wrow[rr], seed=[st.seed[r] for r in rr], n=len(rows), wid=False,
-                          work=st.work, **{a: getattr(st, a)[rr] for a in self._ARRAYS})
+                          work=st.work, streams=st.streams, **{a: getattr(st, a)[rr] for a in self._ARRAYS})
 
     def scatter(self, st: BatchState, sub: BatchState, rows) -> None:
         n = len(rows)
@@ -605,18 +640,21 @@ class RideCore:
         """Fresh terrain, static equilibrium, pre-roll at passive damping for ``rows``; returns the
         output rows (len(rows), n_out) at the episode start."""
         cfg = self.cfg
-        dur = (cfg.preroll_steps + cfg.episode_steps) * cfg.control_period
+        dur = (cfg.preroll_steps + cfg.episode_steps) * cfg.control_period if self.one_piece else None
         for r, rng, sd in zip(rows, rngs, seeds):
-            rec = terrain.synthesize(self.spec, self.speed, dur, cfg.dt, self.params.wheelbase, rng)
-            st.W[r, :, :4] = rec.z
-            st.W[r, :, 4:] = rec.zdot
+            if self.one_piece:
+                rec = terrain.synthesize(self.spec, self.speed, dur, cfg.dt, self.params.wheelbase, rng)
+                st.streams[r] = None
+                self._load_block(st, r, rec.z, rec.zdot)
+            else:
+                st.streams[r] = terrain.TerrainStream(self.spec, self.speed, cfg.dt, self.params.wheelbase, rng,
+                                                      self.n_record - 1, self.n_crossfade)
+                self._load_block(st, r, *st.streams[r].next_block())
             st.seed[r] = sd
-            # inputs of every internal step of every control step, computed once per episode
-            win = np.lib.stride_tricks.sliding_window_view(st.W[r], self.g + 1, axis=0)[::self.g]  # (K, 8, g+1)
-            st.U[:, r] = np.swapaxes(win, 1, 2).reshape(len(win), -1)
         for r in rows:  # static equilibrium on the terrain under the vehicle
             st.x[r] = quasi_static_state(self.d, st.W[r, 0])
         st.k[rows] = 0
+        st.kend[rows] = self.n_control
         st.ep[rows] = 0
         st.c_app[rows] = self.ct_nom
         st.a_prev[rows] = self.a_passive
@@ -625,7 +663,7 @@ class RideCore:
         act = np.tile(self.a_passive, (R, 1))
         out = None
         n_pre = cfg.preroll_steps
-        if n_pre > 1 and self.pre is not None:
+        if 1 < n_pre <= self.n_control and self.pre is not None:  # (within the first terrain block)
             # all but the last pre-roll step: the linear passive model, PREROLL_BLOCK control steps
             # per product; rows where a tire would lift off take the general path from the start
             x0 = sub.x.copy()
@@ -742,16 +780,16 @@ class RideCore:
             nb, nl = self.nb, self.nl
             c_bars, dC = arr[:, :nb], arr[:, nb:2 * nb]
             a, c_end = arr[:, 2 * nb:2 * nb + nl], arr[:, 2 * nb + nl:]
-            if int(st.k[0]) >= self.n_control:
-                self._overrun()
+            if st.k[0] >= st.kend[0]:
+                self._refill(st)
         elif self.kernel and action.dtype == np.float32:  # compiled: the same arithmetic, one pass
             R = action.shape[0]
             wk = self._work(st, R)
             a, c_end = np.empty((R, self.nl)), np.empty((R, self.nl))
             c_bars, dC = wk["c_bars"], wk["dC"]
             _damper.act(action, st.c_app, self.act_K, a, c_end, c_bars, dC, self.nl)
-            if st.k.max() >= self.n_control:
-                self._overrun()
+            if (st.k >= st.kend).any():
+                self._refill(st)
         else:
             a = np.maximum(action, -1.0, dtype=np.float64)
             np.minimum(a, 1.0, out=a)
@@ -770,8 +808,8 @@ class RideCore:
             c_bars, dC = wk["c_bars"], wk["dC"]
             c_bars.reshape(R, self.nl, 2)[:] = c_phys[:, :, None]  # (R, nb): both bars of a link
             np.subtract(c_bars, self.ct_min_bars, out=dC)  # commanded damping above the matrices' Ct_min
-            if st.k.max() >= self.n_control:
-                self._overrun()
+            if (st.k >= st.kend).any():
+                self._refill(st)
         if single:
             wk = self._work(st, -1)
         # two work arrays W0, W1 = [terrain samples | 1 | x_g (ns) | the step's other results]: a
@@ -789,14 +827,15 @@ class RideCore:
         ns = self.ns
         # terrain inputs of this control step: held, then start-of-step values of each internal step
         nu = self.nu
+        K = self.n_control
         if single:
-            Z[:, :nu] = st.U[st.k[0], st.wrow[0]]
+            Z[:, :nu] = st.U[st.k[0] % K, st.wrow[0]]
         else:
             k0 = st.k[0]
             if st.wid and (st.k == k0).all():  # the usual case: one contiguous block
-                Z[:, :nu] = st.U[k0]
+                Z[:, :nu] = st.U[k0 % K]
             else:
-                Z[:, :nu] = st.U[st.k, st.wrow]
+                Z[:, :nu] = st.U[st.k % K, st.wrow]
         x, out, power, lift = self._physics(Z, dC, c_bars, wk, nxt)
         xn = xv[nxt]
         if x is not xn:  # (the step-by-step path, or the numpy path's lift-off redo, made a new array)
@@ -811,12 +850,26 @@ class RideCore:
             self._non_finite(out, st)
         return out, dict(power=power, lift=lift, a=a, a_prev=a_prev)  # action change: see _da
 
-    def _overrun(self):
-        cfg = self.cfg
-        raise RuntimeError(
-            f"the episode ran past its terrain record (episode_s={cfg.episode_s} s = {cfg.episode_steps} "
-            f"control steps); pass max_episode_steps={cfg.episode_steps} to gym.make / gym.make_vec "
-            f"when changing episode_s or control_period, or call reset()")
+    def _load_block(self, st: BatchState, r: int, z: np.ndarray, zdot: np.ndarray) -> None:
+        """Terrain samples (n_record, 4) of a block into terrain row r: W and the inputs of every
+        control step (U)."""
+        st.W[r, :, :4] = z
+        st.W[r, :, 4:] = zdot
+        win = np.lib.stride_tricks.sliding_window_view(st.W[r], self.g + 1, axis=0)[::self.g]  # (K, 8, g+1)
+        st.U[:, r] = np.swapaxes(win, 1, 2).reshape(len(win), -1)
+
+    def _refill(self, st: BatchState) -> None:
+        """The next terrain block of every row whose block is used up (a streamed record), or the
+        end of a one-piece record (the episode is over: reset)."""
+        due = np.nonzero(st.k >= st.kend)[0]
+        for tr in sorted({int(st.wrow[i]) for i in due}):
+            stream = st.streams[tr]
+            if stream is None:
+                cfg = self.cfg
+                raise RuntimeError(f"the episode is over (episode_s={cfg.episode_s} s = {cfg.episode_steps} "
+                                   f"control steps, truncated=True was returned): call reset()")
+            self._load_block(st, tr, *stream.next_block())
+        st.kend[due] += self.n_control
 
     def _physics(self, Z, dC, c_bars, wk, nxt):
         """The internal steps of one control period for the rows of Z = [inputs, 1, x] (pure; the

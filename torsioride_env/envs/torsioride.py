@@ -12,13 +12,22 @@ from ._common import get_core, info_arrays, info_row, make_spaces
 
 
 def check_spec_steps(spec, cfg: RideConfig, max_episode_steps=None):
-    """The registered time limit must be the episode length in control steps."""
+    """A time limit given to gym.make (not needed: the environment truncates itself at
+    ``episode_s``) must be the episode length in control steps, unless the episode is unbounded."""
     mes = max_episode_steps if max_episode_steps is not None else (None if spec is None else spec.max_episode_steps)
-    if mes is not None and int(mes) != cfg.episode_steps:
+    if mes is not None and cfg.episode_steps is not None and int(mes) != cfg.episode_steps:
         raise ValueError(
             f"max_episode_steps={mes} does not match episode_s / control_period = {cfg.episode_s} / "
-            f"{cfg.control_period} = {cfg.episode_steps}; pass max_episode_steps={cfg.episode_steps} to "
-            f"gym.make / gym.make_vec together with episode_s / control_period")
+            f"{cfg.control_period} = {cfg.episode_steps}; the environment truncates itself at episode_s: "
+            f"leave max_episode_steps out (or pass {cfg.episode_steps})")
+
+
+def check_action(a: np.ndarray) -> None:
+    """Actions are finite numbers (values outside [-1, 1] are clipped; NaN is refused before any
+    vehicle moves, so the environment stays usable)."""
+    if np.isnan(a).any():
+        bad = np.nonzero(np.isnan(a).reshape(a.shape[0], -1).any(axis=1))[0].tolist()
+        raise ValueError(f"the action contains NaN (vehicle rows {bad}); actions must be numbers in [-1, 1]")
 
 
 class TorsioRideEnv(gym.Env):
@@ -100,11 +109,15 @@ class TorsioRideEnv(gym.Env):
     control step, and any vehicle whose tire would leave the ground, take the ordinary step).
 
     ## Episode End
-    ``terminated`` is always False (no failure event is modelled).  The episode is truncated by the
-    registered ``TimeLimit`` after ``max_episode_steps = episode_s / control_period`` steps
-    (3000 = 30 s by default).  If you change ``episode_s`` or ``control_period``, pass the matching
-    ``max_episode_steps`` to ``gym.make``; ``reset`` raises ``ValueError`` otherwise.  A non-finite
-    state raises ``FloatingPointError`` naming the configuration and the seed.
+    ``terminated`` is always False (no failure event is modelled).  The environment truncates the
+    episode itself after ``episode_s / control_period`` steps (3000 = 30 s by default; no
+    ``max_episode_steps`` is needed: one given to ``gym.make`` adds Gymnasium's ``TimeLimit``);
+    ``episode_s=None`` means an unbounded episode.  The terrain of records longer than 40 s is
+    synthesised in 40 s blocks as the episode goes (:class:`torsioride_env.terrain.TerrainStream`),
+    so the memory does not grow with the episode length.  A non-finite state raises
+    ``FloatingPointError`` naming the configuration and the seed; a NaN action raises
+    ``ValueError`` before the vehicle moves.  The environment can be copied (``copy.deepcopy``) and
+    pickled at any time; the copy continues exactly like the original.
 
     ## Arguments
     | Parameter | Type | Default | Description |
@@ -113,9 +126,9 @@ class TorsioRideEnv(gym.Env):
     | ``load`` | str | ``"unloaded"`` | ``"unloaded"`` or ``"loaded"`` parameter set |
     | ``speed_kmh`` | float | 5.0 | forward speed, [1, 30] km/h |
     | ``roughness`` | float or TerrainSpec | 1.0 | multiplier of the identified terrain PSD level, or a full ``TerrainSpec`` |
-    | ``control_period`` | float | 0.01 | s, [0.001, 0.1], a multiple of ``dt`` |
-    | ``dt`` | float | 0.005 | internal physics step, s, (0, 0.02]; control_period must be a multiple |
-    | ``episode_s`` | float | 30.0 | episode length, s (a multiple of ``control_period``) |
+    | ``control_period`` | float | 0.01 | s, [0.001, 0.1], 1 to 20 times ``dt`` |
+    | ``dt`` | float | 0.005 | internal physics step, s, (0, 0.02]; control_period must be 1 to 20 times dt |
+    | ``episode_s`` | float or None | 30.0 | episode length, s (a multiple of ``control_period``); None: unbounded |
     | ``preroll_s`` | float | 5.0 | passive pre-roll before the episode, s |
     | ``ct_range`` | (float, float) | (0.1, 10.0) | (Ct_min, Ct_max) as multiples of the nominal Ct, lo <= 1 <= hi |
     | ``actuator_lag`` | float | 0.015 | first-order time constant of the damper, s (0 = none) |
@@ -190,6 +203,7 @@ class TorsioRideEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() before step()")
         core = self.core
         a = np.asarray(action, dtype=np.float32).reshape(1, core.nl)
+        check_action(a)
         st = self._st
         out, si = core.advance(st, a, check=False)  # steps two rows: see core's "Bit-exactness"
         o = out[0].tolist()
@@ -197,7 +211,8 @@ class TorsioRideEnv(gym.Env):
             core._non_finite(out, st)
         self._last = o  # outputs of this step, for render()
         obs, reward, info = core.single_result(o, st, si, self._acc)
-        return obs, reward, False, False, info
+        n = self.config.episode_steps
+        return obs, reward, False, n is not None and int(st.ep[0]) >= n, info
 
     def render(self):
         if self.render_mode is None:

@@ -10,7 +10,7 @@ from gymnasium.vector.utils import batch_space
 from .core import RideConfig
 from ..model import SEAT_OUTPUTS
 from ._common import get_core, info_arrays, make_spaces, with_masks
-from .torsioride import check_spec_steps
+from .torsioride import check_action, check_spec_steps
 
 
 class TorsioRideVectorEnv(VectorEnv):
@@ -40,7 +40,10 @@ class TorsioRideVectorEnv(VectorEnv):
             raise TypeError(f"unexpected keyword arguments {sorted(unknown)}")
         self.config = RideConfig(**kwargs)
         check_spec_steps(None, self.config, max_episode_steps)
+        # the episode length in control steps (None: unbounded; a time limit may then be given)
         self.max_episode_steps = self.config.episode_steps
+        if self.max_episode_steps is None and max_episode_steps is not None:
+            self.max_episode_steps = int(max_episode_steps)
         self.num_envs = int(num_envs)
         self.render_mode = None
         self.metadata = dict(self.metadata, render_fps=1.0 / self.config.control_period)
@@ -120,7 +123,8 @@ class TorsioRideVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
         core, st = self.core, self._st
         N = self.num_envs
-        actions = np.asarray(actions, dtype=np.float32).reshape(N, core.nl)
+        actions = np.ascontiguousarray(actions, dtype=np.float32).reshape(N, core.nl)
+        check_action(actions)
         if core.post_ok and not self._autoreset.any():  # the usual step: every vehicle, compiled bookkeeping
             return self._step_all(actions)
         reset_rows = np.nonzero(self._autoreset)[0]
@@ -160,7 +164,7 @@ class TorsioRideVectorEnv(VectorEnv):
         self._si = {"power": power, "lift": lift}
         obs, info = self._result_obs_info(out_full, terms, reset_rows)
         terminated = np.zeros(N, dtype=bool)
-        truncated = st.ep[:N] >= self.max_episode_steps
+        truncated = self._truncated()
         truncated[reset_rows] = False
         self._autoreset = terminated | truncated
         return obs, reward, terminated, truncated, info
@@ -182,8 +186,13 @@ class TorsioRideVectorEnv(VectorEnv):
                 "ct_applied": st.c_app[:N].copy(), "seat_acc": out[:N, core.i_acc]}
         self._si = None
         terminated = np.zeros(N, dtype=bool)
-        truncated = st.ep[:N] >= self.max_episode_steps
+        truncated = self._truncated()
         self._autoreset = terminated | truncated
         return obs[:N], met[:N, 0].copy(), terminated, truncated, with_masks(info, self._ones)
 
     _si = None
+
+    def _truncated(self) -> np.ndarray:
+        if self.max_episode_steps is None:
+            return np.zeros(self.num_envs, dtype=bool)
+        return self._st.ep[:self.num_envs] >= self.max_episode_steps
