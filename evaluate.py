@@ -19,7 +19,7 @@ import json
 import sys
 from pathlib import Path
 
-from torsioride_env.envs.core import AXLES  # the environment's own lists
+from torsioride_env.envs.config import AXLES  # the environment's own lists
 from torsioride_env.params import LOADS
 #: environment settings that change what an action or an observation means: a policy is run with its own
 POLICY_ENV_KEYS = ("ct_range", "control_period", "dt", "actuator_lag")
@@ -143,13 +143,12 @@ def evaluate(args, names) -> int:
     add_changes(results)
     for n, d in described.items():
         results[n]["controller"] = d
-    from agents.controllers import _attr, env_config
-    u = env_config(cfg_env)
-    config = {"axle": args.axle, "load": args.load, "speed_kmh": _attr(u, "speed_kmh", default=args.speed_kmh),
-              "episodes": args.episodes, "seeds": seeds, "env_kwargs": base,
-              "episode_s": _attr(u, "episode_s", default=args.episode_s),
-              "control_period": _attr(u, "control_period"), "actuator_lag": _attr(u, "actuator_lag"),
-              "ct_range": _attr(u, "ct_range"), "envs": [json.loads(k) for k in sorted(venvs)],
+    from agents.controllers import env_config
+    c = env_config(cfg_env).config  # the environment's public face
+    config = {"axle": args.axle, "load": args.load, "speed_kmh": c.speed_kmh,
+              "episodes": args.episodes, "seeds": seeds, "env_kwargs": base, "episode_s": c.episode_s,
+              "control_period": c.control_period, "actuator_lag": c.actuator_lag,
+              "ct_range": c.ct_range, "envs": [json.loads(k) for k in sorted(venvs)],
               "policy": args.policy}
     print(f"TorsioRide-v0 axle={args.axle} load={args.load}, {args.episodes} evaluation terrains "
           f"(seeds {seeds[0]}..{seeds[-1]})")

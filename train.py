@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from torsioride_env.envs.core import AXLES  # the environment's own lists
+from torsioride_env.envs.config import AXLES  # the environment's own lists
 from torsioride_env.params import LOADS
 
 

@@ -28,6 +28,7 @@ from functools import lru_cache
 import numpy as np
 from scipy import optimize
 
+from torsioride_env.envs.config import DEFAULT_CT_RANGE
 from torsioride_env.model import assemble
 from torsioride_env.params import load_params
 from torsioride_env.spectral import ride_metrics, terrain_spec
@@ -67,7 +68,7 @@ def _spec(p, roughness):
 
 @lru_cache(maxsize=64)
 def best_constant_ct(axle: str, load: str = "unloaded", speed_kmh: float = 5.0,
-                     ct_range: tuple[float, float] = (0.1, 10.0), roughness: float | None = None) -> BestConstant:
+                     ct_range: tuple[float, float] = DEFAULT_CT_RANGE, roughness: float | None = None) -> BestConstant:
     """Constant Ct per suspended axle minimising the frequency-domain A(8).
 
     ``ct_range``: (min, max) as multiples of each axle's nominal Ct (the environment's

@@ -62,8 +62,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from torsioride_env import model as rm
-from torsioride_env.params import load_params
+from torsioride_env import iso2631, model as rm
+from torsioride_env.terrain import TerrainSpec
 
 from .best_constant import best_constant_ct
 
@@ -75,24 +75,16 @@ CLIPPED_LQR_RHO = {"front": 3e-8, "rear": 3e-8, "both": 1e-9}
 BUILTIN = ("passive", "best_constant") + CLASSIC
 
 
-# ---------------------------------------------------------------- environment introspection
+# ---------------------------------------------------------------- the environment's public face
 def env_config(env):
-    """The unwrapped (single or native vector) TorsioRide environment of ``env``."""
+    """The public face of a TorsioRide environment (single or native vector, wrapped or not):
+    ``config``, ``model``, ``links``, ``ct_nominal``, ``ct_bounds``, ``action_to_ct``,
+    ``ct_to_action``, ``passive_action``, ``obs_names``, ``obs_scale``
+    (:class:`torsioride_env.envs._common.RideFace`); the controllers use nothing else."""
     u = getattr(env, "unwrapped", env)
     if hasattr(u, "envs"):  # SyncVectorEnv fallback
         u = u.envs[0].unwrapped
     return u
-
-
-def _attr(u, *names, default=None):
-    """First of ``names`` found on the environment, its ``config`` (RideConfig) or its ``core``."""
-    for obj in (u, getattr(u, "config", None), getattr(u, "core", None)):
-        if obj is None:
-            continue
-        for n in names:
-            if hasattr(obj, n):
-                return getattr(obj, n)
-    return default
 
 
 def passive_action(env) -> np.ndarray:
@@ -103,13 +95,8 @@ def passive_action(env) -> np.ndarray:
 
 def ct_bounds(env) -> tuple[np.ndarray, np.ndarray]:
     """(Ct_min, Ct_max) per commanded link (N m s/rad)."""
-    u = env_config(env)
-    lo = _attr(u, "ct_min", "Ct_min")
-    hi = _attr(u, "ct_max", "Ct_max")
-    if lo is None or hi is None:
-        raise AttributeError("the environment must expose ct_min / ct_max (per link, N m s/rad)")
-    n = env_action_dim(env)
-    return np.broadcast_to(np.asarray(lo, float), (n,)).copy(), np.broadcast_to(np.asarray(hi, float), (n,)).copy()
+    lo, hi = env_config(env).ct_bounds
+    return np.array(lo, dtype=float), np.array(hi, dtype=float)
 
 
 def env_action_dim(env) -> int:
@@ -117,12 +104,10 @@ def env_action_dim(env) -> int:
     return int(sp.shape[-1])
 
 
-def ct_to_action(ct, lo, hi) -> np.ndarray:
-    return (2.0 * (np.asarray(ct, float) - lo) / (hi - lo) - 1.0).astype(np.float32)
-
-
-def suspended_links(axle: str) -> tuple[int, ...]:
-    return {"front": (0, 1), "rear": (2, 3), "both": (0, 1, 2, 3)}[axle]
+def _needs_state(u, name: str) -> None:
+    mode = u.config.obs_mode
+    if mode != "state":
+        raise ValueError(f"controller {name!r} needs obs_mode='state', the environment has {mode!r}")
 
 
 # ---------------------------------------------------------------- controllers
@@ -166,21 +151,14 @@ def passive(env) -> ConstantController:
 def best_constant(env) -> ConstantController:
     """The constant Ct per axle minimising the frequency-domain A(8) (agents.best_constant)."""
     u = env_config(env)
-    axle, load = _attr(u, "axle"), _attr(u, "load")
-    speed = float(_attr(u, "speed_kmh"))
-    nominal = load_params(load)
+    cfg = u.config
     lo, hi = ct_bounds(env)
-    links = suspended_links(axle)
-    nom = np.array([nominal.Ct_f if i < 2 else nominal.Ct_r for i in links])
+    nom = u.ct_nominal
     rng = (float(np.min(lo / nom)), float(np.max(hi / nom)))
-    rough = _attr(u, "roughness")
-    if rough is not None and not isinstance(rough, (int, float)):
-        rough = rough  # a full TerrainSpec (hashable frozen dataclass)
-    elif rough is not None:
-        rough = float(rough)
-    res = best_constant_ct(axle, load, speed, (round(rng[0], 12), round(rng[1], 12)), rough)
-    ct = np.array([res.ct["f" if i < 2 else "r"] for i in links])
-    a = np.clip(ct_to_action(ct, lo, hi), -1, 1)
+    rough = cfg.roughness if isinstance(cfg.roughness, TerrainSpec) else float(cfg.roughness)
+    res = best_constant_ct(cfg.axle, cfg.load, float(cfg.speed_kmh), (round(rng[0], 12), round(rng[1], 12)), rough)
+    ct = np.array([res.ct["f" if i < 2 else "r"] for i in u.links])
+    a = u.ct_to_action(ct)
     return ConstantController(a, "best_constant", {"ct": ct.tolist(), "search": res.as_dict()})
 
 
@@ -239,10 +217,8 @@ class SemiActiveLaw(Controller):
             raise ValueError(f"unknown law {law!r}; one of {CLASSIC}")
         u = env_config(env)
         self.name = law
-        mode = _attr(u, "obs_mode")
-        if mode is not None and mode != "state":
-            raise ValueError(f"controller {law!r} needs obs_mode='state', the environment has {mode!r}")
-        self.model = rm.assemble(load_params(_attr(u, "load")), _attr(u, "axle"))
+        _needs_state(u, law)
+        self.model = u.model
         names = list(u.obs_names)
         scale = np.asarray(u.obs_scale, float)
         kept = reduced_coords(self.model)
@@ -252,7 +228,8 @@ class SemiActiveLaw(Controller):
         self.qd_scale = scale[self.qd_idx]
         self.rows = _link_rows(self.model)
         self.lo, self.hi = ct_bounds(env)
-        self.dt = float(_attr(u, "control_period", default=0.01))
+        self.to_action = u.ct_to_action
+        self.dt = float(u.config.control_period)
         self.alpha = 2 * np.pi * crossover_frequency(self.model)
         self.c_sky = self.hi.copy()
         self._prev = None
@@ -299,14 +276,15 @@ class SemiActiveLaw(Controller):
                 V2 = ws[0] ** 2 + ws[1] ** 2
                 use_add = A2 > self.alpha ** 2 * V2
                 ct = np.where(np.where(use_add, Sa > 0, S > 0), hi, lo)
-        return np.clip(ct_to_action(ct, lo, hi), -1.0, 1.0)
+        return self.to_action(ct)
 
 
 def comfort_q(cr) -> np.ndarray:
     """State weight of the env's reward on a ContinuousRide state: 1.96 a_wx^2 + 1.96 a_wy^2 + a_wz^2
-    with the ISO-weighted seat signals ``cr.filter_out[:3]`` (functions of the state)."""
+    (:data:`torsioride_env.iso2631.COMFORT_WEIGHTS`) with the ISO-weighted seat signals
+    ``cr.filter_out[:3]`` (functions of the state)."""
     Cw = cr.filter_out[:3]
-    return Cw.T @ np.diag([1.96, 1.96, 1.0]) @ Cw
+    return Cw.T @ np.diag(iso2631.COMFORT_WEIGHTS) @ Cw
 
 
 def comfort_lqr_gain(cr, bars, rho: float) -> np.ndarray:
@@ -329,11 +307,9 @@ class ClippedLQR(Controller):
         from torsioride_env.simulate import ContinuousRide
 
         u = env_config(env)
-        mode = _attr(u, "obs_mode")
-        if mode is not None and mode != "state":
-            raise ValueError(f"controller 'clipped_lqr' needs obs_mode='state', the environment has {mode!r}")
-        axle = _attr(u, "axle")
-        self.model = m = rm.assemble(load_params(_attr(u, "load")), axle)
+        _needs_state(u, "clipped_lqr")
+        axle = u.config.axle
+        self.model = m = u.model
         self.rho = float(CLIPPED_LQR_RHO[axle] if rho is None else rho)
         if not self.rho > 0:
             raise ValueError(f"rho must be > 0, got {rho!r}")
@@ -351,6 +327,7 @@ class ClippedLQR(Controller):
         self.qd_idx = np.array([_state_index(names, c, "qd") for c in kept])
         self.q_scale, self.qd_scale = scale[self.q_idx], scale[self.qd_idx]
         self.lo, self.hi = ct_bounds(env)
+        self.to_action = u.ct_to_action
 
     def describe(self):
         return {"name": self.name, "obs_mode": "state", "rho": self.rho}
@@ -365,7 +342,7 @@ class ClippedLQR(Controller):
         num = (T * w).reshape(sh).sum(-1)
         den = (w * w).reshape(sh).sum(-1) + 1e-30
         ct = np.clip(num / den, self.lo, self.hi)
-        return np.clip(ct_to_action(ct, self.lo, self.hi), -1.0, 1.0)
+        return self.to_action(ct)
 
 
 def reduced_coords(model: rm.RideModel) -> list[str]:

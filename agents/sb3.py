@@ -23,10 +23,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .controllers import Controller, _attr, env_action_dim, env_config
+from torsioride_env.envs.config import DEFAULT_CT_RANGE
+
+from .controllers import Controller, env_action_dim, env_config
 
 ALGOS = ("sac", "td3", "ppo")
-DEFAULT_ALGO = "sac"
 ENV_ID = "TorsioRide-v0"
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
@@ -217,7 +218,7 @@ def _ratio_to_action(r, lo, hi):
     return np.clip(-1.0 + 2.0 * (r - lo) / (hi - lo), -1.0, 1.0).astype(np.float32)
 
 
-def agent_to_env_action(u, action_param: str = "affine", ct_range=(0.1, 10.0), base_action=None,
+def agent_to_env_action(u, action_param: str = "affine", ct_range=DEFAULT_CT_RANGE, base_action=None,
                         residual_span: float = RESIDUAL_SPAN):
     """The environment action of an agent output ``u`` in [-1, 1].
 
@@ -248,7 +249,7 @@ def agent_to_env_action(u, action_param: str = "affine", ct_range=(0.1, 10.0), b
 class ActionMap:
     """Agent output -> environment action for one environment (binds the residual's base law)."""
 
-    def __init__(self, action_param: str, env, ct_range=(0.1, 10.0), residual_span: float | None = None):
+    def __init__(self, action_param: str, env, ct_range=DEFAULT_CT_RANGE, residual_span: float | None = None):
         self.action_param = action_param or "affine"
         self.ct_range = tuple(ct_range)
         self.residual_span = RESIDUAL_SPAN if residual_span is None else float(residual_span)
@@ -281,7 +282,7 @@ def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 
     from .vec import GymVectorToSB3
 
     venv = make_vec_env(n_envs, **env_kwargs)
-    amap = None if action_param == "affine" else ActionMap(action_param, venv, env_kwargs.get("ct_range", (0.1, 10.0)),
+    amap = None if action_param == "affine" else ActionMap(action_param, venv, env_kwargs.get("ct_range", DEFAULT_CT_RANGE),
                                                            residual_span)
     v = GymVectorToSB3(venv, seed_mode=seed_mode, seed=seed, seed_base=seed_base, action_map=amap)
     return VecMonitor(v) if monitor else v
@@ -381,8 +382,8 @@ class PolicyController(Controller):
             raise AgentError(
                 f"policy {self.model_path} does not fit this set-up: it was trained with observation {mo} and action "
                 f"{ma} (axle={trained.get('axle', '?')}, obs_mode={trained.get('obs_mode', '?')}), the environment "
-                f"(axle={_attr(u, 'axle', default='?')}) has observation {osp.shape} and action ({a_dim},)")
-        self._amap = ActionMap(self.action_param, env, self.config.get("env_kwargs", {}).get("ct_range", (0.1, 10.0)),
+                f"(axle={u.config.axle}) has observation {osp.shape} and action ({a_dim},)")
+        self._amap = ActionMap(self.action_param, env, self.config.get("env_kwargs", {}).get("ct_range", DEFAULT_CT_RANGE),
                                self.residual_span)
 
     def describe(self):
@@ -410,7 +411,7 @@ class PolicyController(Controller):
         if self._amap is None:
             if self.action_param.startswith("residual:"):
                 raise AgentError("call check_env(env) before using a residual policy (it binds the base law)")
-            return agent_to_env_action(act, self.action_param, self.config.get("env_kwargs", {}).get("ct_range", (0.1, 10.0)))
+            return agent_to_env_action(act, self.action_param, self.config.get("env_kwargs", {}).get("ct_range", DEFAULT_CT_RANGE))
         return self._amap(act, raw)
 
 

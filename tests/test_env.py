@@ -260,7 +260,7 @@ def test_batched_lu_matches_lapack():
     dC[5:9] = np.repeat(core.ct_max - core.ct_min, 2)  # Ct_max on every bar
     st = core.new_state(R)
     lu = core._implicit_inverse(dC, core._work(st, R))
-    assert isinstance(lu, C._BatchLU)
+    assert isinstance(lu, C.BatchLU)
     r = rng.normal(size=(R, core.nb))
     W = np.linalg.inv(np.eye(core.nb) - core.sub_list[0].G[None] * dC[:, None, :])
     ref = np.einsum("rij,rj->ri", W, r)
@@ -307,7 +307,7 @@ def test_damper_kernel_matches_lapack(axle, dt):
     extreme damping, rows with and without lift-off."""
     C = _need_kernel()
     core = C.RideCore(C.RideConfig(axle=axle, dt=dt), kernel=True)
-    g, nb, ns = core.g, core.nb, core.ns
+    g, nb, ns = core.n_sub, core.nb, core.ns
     fz = core.fused
     Ht, Hl, Ft, Fl, CL = fz["kern"]
     f0 = ns + g * nb
@@ -451,7 +451,7 @@ def test_shared_matrix_scheme_matches_reference():
     env, r_env = _bang_bang_rms(dt)
     core = env.core
     W = env.unwrapped._st.W[0]
-    g = core.g
+    g = core.n_sub
     mats = {}
     for hi in (True, False):
         ct = core.ct_base.copy()

@@ -87,6 +87,8 @@ __all__ = [
     "weight_signal",
     "rms",
     "vector_sum",
+    "K_XY",
+    "COMFORT_WEIGHTS",
     "a8",
     "weighted_rms_from_psd",
 ]
@@ -407,7 +409,15 @@ def rms(x, axis=0):
     return np.sqrt(np.mean(x * x, axis=axis))
 
 
-def vector_sum(awx, awy, awz, kx: float = 1.4, ky: float = 1.4, kz: float = 1.0):
+#: multiplying factor k of the horizontal seat axes x and y in the vibration total value
+#: (ISO 2631-1:1997 clause 7.2.3, health, seated; k = 1.0 for z)
+K_XY = 1.4
+#: (k_x^2, k_y^2, k_z^2): the weights of the squared weighted seat accelerations in the
+#: environment's comfort reward and in the LQR comfort cost (1.4^2 written as the exact decimal)
+COMFORT_WEIGHTS = (1.96, 1.96, 1.0)
+
+
+def vector_sum(awx, awy, awz, kx: float = K_XY, ky: float = K_XY, kz: float = 1.0):
     """Vibration total value a_v = sqrt((kx awx)^2 + (ky awy)^2 + (kz awz)^2)."""
     awx, awy, awz = (np.asarray(a, dtype=float) for a in (awx, awy, awz))
     return np.sqrt((kx * awx) ** 2 + (ky * awy) ** 2 + (kz * awz) ** 2)

@@ -42,7 +42,8 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import block_diag
+from scipy.signal import cont2discrete
 
 from . import iso2631
 from .model import SEAT_OUTPUTS, RideModel
@@ -53,18 +54,6 @@ from .spectral import UNWEIGHTED, WEIGHTING_OF
 #: the same states (iso2631.analog_ss_band_tap), so no separate band filters are integrated
 FILTER_CHANNELS = tuple((f"w_{a}", WEIGHTING_OF[a], k) for k, a in enumerate(SEAT_OUTPUTS))
 assert UNWEIGHTED == "band"  # the tap is the "band" filter (checked per weighting in analog_ss_band_tap)
-
-
-def _block_diag(blocks):
-    n = sum(b.shape[0] for b in blocks)
-    m = sum(b.shape[1] for b in blocks)
-    out = np.zeros((n, m))
-    i = j = 0
-    for b in blocks:
-        out[i:i + b.shape[0], j:j + b.shape[1]] = b
-        i += b.shape[0]
-        j += b.shape[1]
-    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,7 +91,7 @@ class ContinuousRide:
             Afs.append(np.asarray(Af, float))
             Bfs.append(np.asarray(Bf, float).reshape(-1, 1) @ np.eye(1, 5, k))  # driven by seat channel k
             Cfs.append(np.asarray(Cf, float).reshape(1, -1))
-        Af = _block_diag(Afs)
+        Af = block_diag(*Afs)
         Bf = np.vstack(Bfs)  # nf x 5
         nf = Af.shape[0]
         A = np.block([[Am, np.zeros((2 * n, nf))], [Bf @ Ca, Af]])
@@ -118,16 +107,14 @@ class ContinuousRide:
             w.append(np.asarray(Cf, float).reshape(1, -1))
             u.append(np.asarray(Cb, float).reshape(1, -1))
         n2 = 2 * self.model.n
-        return np.hstack([np.zeros((2 * len(w), n2)), np.vstack([_block_diag(w), _block_diag(u)])])
+        return np.hstack([np.zeros((2 * len(w), n2)), np.vstack([block_diag(*w), block_diag(*u)])])
 
 
 def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation (Phi, Gamma) of x' = A x + B u over dt (s)."""
     ns, nu = B.shape
-    E = np.zeros((ns + nu, ns + nu))
-    E[:ns, :ns] = A * dt
-    E[:ns, ns:] = B * dt
-    X = expm(E)
-    return X[:ns, :ns], X[:ns, ns:]
+    Phi, Gam, *_ = cont2discrete((A, B, np.zeros((0, ns)), np.zeros((0, nu))), dt, method="zoh")
+    return Phi, Gam
 
 
 @dataclass(frozen=True, eq=False)

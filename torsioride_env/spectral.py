@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import iso2631, terrain
-from .model import SEAT_OUTPUTS, RideModel, assemble
+from .model import SEAT_OUTPUTS, RideModel
 from .params import VehicleParams
 
 #: frequency grid of the rms integrals (Hz): dense log spacing from 0.05 to 150 Hz
@@ -33,20 +33,13 @@ UNWEIGHTED = "band"
 #: roughness band of the synthesised terrain (cycle/m): 20 m to 2 cm wavelength.  Longer waves
 #: add nothing to ride vibration above 0.07 Hz at 5 km/h but metres of elevation (and of
 #: track-to-track warp) to a time-domain record.
-N_MIN, N_MAX = 0.05, 50.0
+N_MIN, N_MAX = terrain.BAND_N
 EXPOSURE_HOURS = 4.0
 
 
 def terrain_spec(p: VehicleParams) -> terrain.TerrainSpec:
-    """The terrain of a parameter set."""
-    return terrain.TerrainSpec(
-        alpha=p.terrain_alpha,
-        beta=p.terrain_beta,
-        coherence_cutoff_n=p.terrain_coherence_cutoff_n,
-        contact_length=p.terrain_contact_length,
-        n_min=N_MIN,
-        n_max=N_MAX,
-    )
+    """The terrain of a parameter set (:meth:`torsioride_env.terrain.TerrainSpec.of`)."""
+    return terrain.TerrainSpec.of(p)
 
 
 def displacement_frf(model: RideModel, f_hz: np.ndarray) -> np.ndarray:
@@ -117,10 +110,6 @@ def metrics_from_psd(f: np.ndarray, psd: np.ndarray) -> RideMetrics:
 def ride_metrics(model: RideModel, speed: float, spec: terrain.TerrainSpec | None = None) -> RideMetrics:
     f, psd = seat_psd(model, speed, spec=spec)
     return metrics_from_psd(f, psd)
-
-
-def evaluate_config(p: VehicleParams, suspension: str, speed: float) -> RideMetrics:
-    return ride_metrics(assemble(p, suspension), speed)
 
 
 @dataclass(frozen=True)

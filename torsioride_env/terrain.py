@@ -129,6 +129,8 @@ __all__ = [
     "DEFAULT_COHERENCE_CUTOFF_N",
     "TerrainSpec",
     "TerrainRecord",
+    "TerrainStream",
+    "BAND_N",
     "kmh_to_ms",
     "ms_to_kmh",
     "enveloping_response",
@@ -163,6 +165,9 @@ SPEED_MAX_MS = kmh_to_ms(SPEED_MAX_KMH)  # 8.333 m/s
 
 #: 1 Hz temporal cut-off at 5 km/h, expressed as a spatial frequency.
 DEFAULT_COHERENCE_CUTOFF_N = 1.0 / kmh_to_ms(5.0)  # 0.72 cycles/m
+
+#: band (cycles/m) of the terrain of a parameter set (:meth:`TerrainSpec.of`)
+BAND_N = (0.05, 50.0)
 
 # Automatic padding of short records (see module docstring).
 _LOW_BAND_LINES = 4.0
@@ -241,6 +246,17 @@ class TerrainSpec:
             ("contact_length", lc),
         ):
             object.__setattr__(self, name, value)
+
+
+    @classmethod
+    def of(cls, p, roughness: float = 1.0) -> "TerrainSpec":
+        """The terrain of a parameter set (:class:`torsioride_env.params.VehicleParams`: its
+        ``terrain_alpha``, ``terrain_beta``, ``terrain_coherence_cutoff_n``,
+        ``terrain_contact_length``) in the band :data:`BAND_N`, the PSD level alpha multiplied
+        by ``roughness``."""
+        return cls(alpha=float(p.terrain_alpha) * roughness, beta=p.terrain_beta,
+                   coherence_cutoff_n=p.terrain_coherence_cutoff_n, contact_length=p.terrain_contact_length,
+                   n_min=BAND_N[0], n_max=BAND_N[1])
 
 
 @dataclass(frozen=True, eq=False)

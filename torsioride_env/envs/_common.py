@@ -10,13 +10,58 @@ from gymnasium import spaces
 from ..model import SEAT_OUTPUTS
 from .core import OBS_CLIP, RideConfig, RideCore
 
-CONFIG_KEYS = tuple(RideConfig.__dataclass_fields__)
-
-
 @lru_cache(maxsize=16)
 def get_core(cfg: RideConfig) -> RideCore:
     """Shared matrices are immutable: build them once per configuration."""
     return RideCore(cfg)
+
+
+class RideFace:
+    """The public face of a TorsioRide environment (the single env and the native vector env):
+    the names controllers, agents, evaluation and rendering use, and nothing else.  Damping in
+    N m s/rad per suspended link, in the order of ``links``; actions in [-1, 1] float32."""
+
+    config: RideConfig  #: the validated configuration (set by the environment)
+
+    @property
+    def model(self):
+        """The :class:`torsioride_env.model.RideModel` the environment simulates."""
+        return self.core.model
+
+    @property
+    def links(self) -> tuple[int, ...]:
+        """Suspended links commanded by the action (0-3: front left, front right, rear left, rear right)."""
+        return self.core.links
+
+    @property
+    def ct_nominal(self) -> np.ndarray:
+        """Nominal (passive) damping per commanded link."""
+        return self.core.ct_nom.copy()
+
+    @property
+    def ct_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Ct_min, Ct_max) per commanded link: ``ct_range`` times the nominal damping."""
+        return self.core.ct_min.copy(), self.core.ct_max.copy()
+
+    @property
+    def obs_names(self) -> list[str]:
+        return list(self.core.obs_names)
+
+    @property
+    def obs_scale(self) -> np.ndarray:
+        return self.core.obs_scale.copy()
+
+    def action_to_ct(self, action) -> np.ndarray:
+        """Commanded damping of actions (..., n_links): the environment's own map (clipped to
+        [-1, 1] first; exact at the passive action)."""
+        a = np.asarray(action, dtype=np.float64)
+        return self.core.action_to_ct(a.reshape(-1, self.core.nl)).reshape(a.shape)
+
+    def ct_to_action(self, ct) -> np.ndarray:
+        """The action (float32, clipped to [-1, 1]) that commands damping ``ct`` (..., n_links)."""
+        lo, hi = self.core.ct_min, self.core.ct_max
+        a = (2.0 * (np.asarray(ct, dtype=np.float64) - lo) / (hi - lo) - 1.0).astype(np.float32)
+        return np.clip(a, -1.0, 1.0)
 
 
 def make_spaces(core: RideCore):
@@ -40,6 +85,41 @@ def info_arrays(core: RideCore, terms: dict | None, met: dict) -> dict:
               "bar_rot", "ct_applied", "seat_acc"):
         info[k] = met[k]
     return info
+
+
+#: named columns of the metrics of RideCore.post (the compiled kernel's ``met``, _damper.c ``post``)
+MET_COLUMNS = ("reward_comfort",) + tuple(f"rms_w_{a}" for a in SEAT_OUTPUTS) \
+    + tuple(f"rms_u_{a}" for a in SEAT_OUTPUTS) + ("a_v", "A8", "travel_rms", "mean_damper_power", "travel_sq")
+MET = {k: i for i, k in enumerate(MET_COLUMNS)}
+
+
+def post_info(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray, n: int) -> dict:
+    """Info arrays of the first ``n`` rows after :meth:`RideCore.post` (default reward weights:
+    the optional reward terms are zero), the layout of :func:`info_arrays`."""
+    z = np.zeros(n)
+    w0, u0 = MET["rms_w_x"], MET["rms_u_x"]
+    return {"reward_comfort": met[:n, MET["reward_comfort"]], "reward_rot": z, "reward_travel": z.copy(),
+            "reward_rate": z.copy(),
+            "rms_weighted": {a: met[:n, w0 + i] for i, a in enumerate(SEAT_OUTPUTS)},
+            "rms_unweighted": {a: met[:n, u0 + i] for i, a in enumerate(SEAT_OUTPUTS)},
+            "a_v": met[:n, MET["a_v"]], "A8": met[:n, MET["A8"]], "damper_power": si["power"][:n],
+            "mean_damper_power": met[:n, MET["mean_damper_power"]], "travel_rms": met[:n, MET["travel_rms"]],
+            "lift_off": si["lift"][:n].copy(), "episode_time": st.ep[:n] * core.cfg.control_period,
+            "bar_rot": out[:n, core.i_rotc], "ct_applied": st.c_app[:n].copy(), "seat_acc": out[:n, core.i_acc]}
+
+
+def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray) -> dict:
+    """Row 0 of :func:`post_info` as Python scalars and small arrays, what
+    ``info_row(post_info(...), 0)`` gives (the single environment's info, built faster)."""
+    m = met[0].tolist()
+    w0, u0 = MET["rms_w_x"], MET["rms_u_x"]
+    o = out[0]
+    return {"reward_comfort": m[MET["reward_comfort"]], "reward_rot": 0.0, "reward_travel": 0.0, "reward_rate": 0.0,
+            "rms_weighted": dict(zip(SEAT_OUTPUTS, m[w0:w0 + 5])), "rms_unweighted": dict(zip(SEAT_OUTPUTS, m[u0:u0 + 5])),
+            "a_v": m[MET["a_v"]], "A8": m[MET["A8"]], "damper_power": float(si["power"][0]),
+            "mean_damper_power": m[MET["mean_damper_power"]], "travel_rms": m[MET["travel_rms"]],
+            "lift_off": bool(si["lift"][0]), "episode_time": int(st.ep[0]) * core.cfg.control_period,
+            "bar_rot": o[core.i_rotc], "ct_applied": st.c_app[0].copy(), "seat_acc": o[core.i_acc]}
 
 
 def info_row(info: dict, i: int) -> dict:

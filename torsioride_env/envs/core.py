@@ -36,21 +36,14 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg.cython_blas import __pyx_capi__ as _blas_capi
 
 from .. import iso2631, terrain
 from ..model import COORDS, SEAT_OUTPUTS, assemble
-from ..params import LOADS, load_params
+from ..params import load_params
 from ..simulate import DiscreteRide, quasi_static_state
-from ..spectral import EXPOSURE_HOURS, terrain_spec
-
-try:  # the gufunc behind numpy.linalg.inv, without its per-call checks (the matrices are ours)
-    from numpy.linalg import _umath_linalg as _ul
-
-    def _inv(a):
-        return _ul.inv(a, signature="d->d")
-except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
-    _inv = np.linalg.inv
+from ..spectral import EXPOSURE_HOURS
+from .config import AXLES, DEFAULT_CT_RANGE, N_SUB_MAX, OBS_MODES, RideConfig  # noqa: F401 (re-exported)
+from .linalg import BatchLU, dgemm_capsule, inv as _inv, solve as _solve
 
 try:  # the optional compiled damper kernel (setup.py; C source: _damper.c)
     from . import _damper
@@ -59,21 +52,17 @@ try:  # the optional compiled damper kernel (setup.py; C source: _damper.c)
         _damper = None  # pragma: no cover - a stale build of an older source: rebuild (pip install -e .)
 except ImportError:  # pragma: no cover - installed without a C compiler
     _damper = None
-#: SciPy's BLAS dgemm (a PyCapsule) for the kernel's in-place accumulation (_damper.gemm_acc)
-_DGEMM = _blas_capi["dgemm"]
+#: SciPy's BLAS dgemm for the kernel's in-place accumulation (_damper.gemm_acc), None if its
+#: self-test fails (then numpy products: linalg.dgemm_capsule)
+_DGEMM = dgemm_capsule(_damper)
 #: True when the compiled damper kernel is built; RideCore(kernel=...) chooses per core
 HAVE_KERNEL = _damper is not None
 
-AXLES = ("front", "rear", "both")
-OBS_MODES = ("sensors", "state")
 #: batches from this many rows factor the implicit damper matrices by an LU vectorised over the batch
 GJ_MIN_ROWS = 64
 #: control steps per product of the passive pre-roll
 PREROLL_BLOCK = 10
 OBS_CLIP = 10.0  # every scaled observation entry lies in [-OBS_CLIP, OBS_CLIP]
-#: most internal steps per control period (control_period / dt): the fused step's matrices grow
-#: as its square and their build as its cube (64: 34 s and 600 MB; 20: ~3 s)
-N_SUB_MAX = 20
 #: terrain buffer per vehicle, s: a record (pre-roll + episode) up to this long is synthesised in
 #: one piece at reset; longer or unbounded episodes stream blocks of this length
 #: (terrain.TerrainStream), so the memory per vehicle does not grow with the episode length
@@ -96,106 +85,6 @@ def _is_rot(coord: str) -> bool:
     return coord.split("_")[0] in _ROT_COORDS
 
 
-def _num(name, value, lo=None, hi=None, lo_open=False, allowed=""):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number{allowed}, got {value!r}") from None
-    ok = math.isfinite(v)
-    if ok and lo is not None:
-        ok = v > lo if lo_open else v >= lo
-    if ok and hi is not None:
-        ok = v <= hi
-    if not ok:
-        lo_s = "" if lo is None else (f"> {lo}" if lo_open else f">= {lo}")
-        hi_s = "" if hi is None else f"<= {hi}"
-        raise ValueError(f"{name} must be finite {lo_s} {hi_s}{allowed}, got {value!r}".replace("  ", " "))
-    return v
-
-
-@dataclass(frozen=True)
-class RideConfig:
-    """Validated configuration (see the Arguments table of :class:`TorsioRideEnv`)."""
-
-    axle: str = "both"
-    load: str = "unloaded"
-    speed_kmh: float = 5.0
-    roughness: float | terrain.TerrainSpec = 1.0
-    control_period: float = 0.01
-    dt: float = 0.005
-    episode_s: float | None = 30.0
-    preroll_s: float = 5.0
-    ct_range: tuple[float, float] = (0.1, 10.0)
-    actuator_lag: float = 0.015
-    obs_mode: str = "sensors"
-    a_ref: float = 1.0
-    w_rot: float = 0.0
-    w_travel: float = 0.0
-    w_rate: float = 0.0
-
-    def __post_init__(self):
-        if self.axle not in AXLES:
-            raise ValueError(f"axle must be one of {AXLES}, got {self.axle!r}")
-        if self.load not in LOADS:
-            raise ValueError(f"load must be one of {tuple(LOADS)}, got {self.load!r}")
-        if self.obs_mode not in OBS_MODES:
-            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {self.obs_mode!r}")
-        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        set_("speed_kmh", _num("speed_kmh", self.speed_kmh, terrain.SPEED_MIN_KMH, terrain.SPEED_MAX_KMH,
-                               allowed=f" in [{terrain.SPEED_MIN_KMH}, {terrain.SPEED_MAX_KMH}] km/h"))
-        if not isinstance(self.roughness, terrain.TerrainSpec):
-            set_("roughness", _num("roughness", self.roughness, 0.0, 100.0, lo_open=True,
-                                   allowed=" (multiplier of the identified terrain PSD level alpha, in (0, 100])"
-                                           " or a torsioride_env.terrain.TerrainSpec"))
-        set_("control_period", _num("control_period", self.control_period, 0.001, 0.1,
-                                    allowed=" in [0.001, 0.1] s"))
-        set_("dt", _num("dt", self.dt, 0.0, 0.02, lo_open=True, allowed=" in (0, 0.02] s"))
-        ratio = self.control_period / self.dt
-        if abs(ratio - round(ratio)) > 1e-9 * ratio or not 1 <= round(ratio) <= N_SUB_MAX:
-            raise ValueError(f"control_period ({self.control_period}) must be an integer multiple of dt "
-                             f"({self.dt}) between 1 and {N_SUB_MAX} times dt")
-        if self.episode_s is not None:
-            set_("episode_s", _num("episode_s", self.episode_s, self.control_period, None,
-                                   allowed=" (>= control_period, s) or None (unbounded)"))
-            steps = self.episode_s / self.control_period
-            if abs(steps - round(steps)) > 1e-9 * steps:
-                raise ValueError(f"episode_s ({self.episode_s}) must be an integer multiple of control_period "
-                                 f"({self.control_period})")
-        set_("preroll_s", _num("preroll_s", self.preroll_s, 0.0, 600.0, allowed=" in [0, 600] s"))
-        pr = self.preroll_s / self.control_period
-        if abs(pr - round(pr)) > 1e-9 * max(pr, 1):
-            raise ValueError("preroll_s must be an integer multiple of control_period")
-        try:
-            lo, hi = (float(v) for v in self.ct_range)
-        except (TypeError, ValueError):
-            raise ValueError(f"ct_range must be a pair (lo, hi) of multiples of the nominal Ct with "
-                             f"0 < lo <= 1 <= hi <= 100, got {self.ct_range!r}") from None
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= 1.0 <= hi <= 100.0 and lo < hi):
-            raise ValueError(f"ct_range must be a pair (lo, hi) of multiples of the nominal Ct with "
-                             f"0 < lo <= 1 <= hi <= 100 and lo < hi, got {self.ct_range!r}")
-        set_("ct_range", (lo, hi))
-        set_("actuator_lag", _num("actuator_lag", self.actuator_lag, 0.0, 1.0, allowed=" in [0, 1] s"))
-        set_("a_ref", _num("a_ref", self.a_ref, 0.0, None, lo_open=True, allowed=" (> 0, m/s^2)"))
-        for k in ("w_rot", "w_travel", "w_rate"):
-            set_(k, _num(k, getattr(self, k), 0.0, None, allowed=" (>= 0)"))
-
-    @property
-    def steps_per_control(self) -> int:
-        return int(round(self.control_period / self.dt))
-
-    @property
-    def episode_steps(self) -> int | None:
-        """Control steps of an episode (None: unbounded)."""
-        return None if self.episode_s is None else int(round(self.episode_s / self.control_period))
-
-    @property
-    def preroll_steps(self) -> int:
-        return int(round(self.preroll_s / self.control_period))
-
-    def describe(self) -> str:
-        return ", ".join(f"{k}={getattr(self, k)!r}" for k in self.__dataclass_fields__)
-
-
 @dataclass(eq=False)
 class _Sub:
     """Matrices of one internal step length (shared by every vehicle)."""
@@ -214,7 +103,7 @@ class BatchState:
 
     x: np.ndarray
     W: np.ndarray  # terrain samples of the current block (rows, T, 8)
-    U: np.ndarray  # per control step of the block: its g + 1 terrain samples (K, rows, 8 (g + 1)),
+    U: np.ndarray  # per control step of the block: its n_sub + 1 terrain samples (K, rows, 8 (n_sub + 1)),
     # time-major, so that a step of a batch reads one contiguous block; step k is U[k % K]
     k: np.ndarray  # control steps since the start of the record (pre-roll included)
     kend: np.ndarray  # control step at which the row's terrain block ends (RideCore._refill)
@@ -267,32 +156,27 @@ class RideCore:
         ct_base[self.bars] = np.repeat(self.ct_min, 2)
         self.ct_base = ct_base
         # terrain
-        if isinstance(cfg.roughness, terrain.TerrainSpec):
-            self.spec = cfg.roughness
-        else:
-            s0 = terrain_spec(p)
-            self.spec = terrain.TerrainSpec(alpha=s0.alpha * cfg.roughness, beta=s0.beta,
-                                            coherence_cutoff_n=s0.coherence_cutoff_n, n_min=s0.n_min,
-                                            n_max=s0.n_max, contact_length=s0.contact_length)
+        rough = cfg.roughness
+        self.spec = rough if isinstance(rough, terrain.TerrainSpec) else terrain.TerrainSpec.of(p, rough)
         self.speed = terrain.kmh_to_ms(cfg.speed_kmh)
         # internal step schedule of one control period (in units of dt, starting offsets)
-        g = cfg.steps_per_control
-        fr = [1.0] * g  # internal steps of a control period, in units of dt
-        self.g = g
+        n_sub = cfg.steps_per_control
+        fr = [1.0] * n_sub  # internal steps of a control period, in units of dt
+        self.n_sub = n_sub
         self.sched = fr
         starts = np.concatenate([[0.0], np.cumsum(fr)[:-1]])
         S = len(fr)
-        Lh = np.zeros((S, g + 1))
-        Ln = np.zeros((S, g + 1))
+        Lh = np.zeros((S, n_sub + 1))
+        Ln = np.zeros((S, n_sub + 1))
         for j, (t0, f) in enumerate(zip(starts, fr)):
             for t, L, wt in ((t0, Ln, 1.0), (t0, Lh, 0.5), (t0 + f, Lh, 0.5)):
-                i = min(int(math.floor(t + 1e-12)), g - 1)
+                i = min(int(math.floor(t + 1e-12)), n_sub - 1)
                 c = t - i
                 L[j, i] += wt * (1 - c)
                 L[j, i + 1] += wt * c
-        self.L = np.vstack([Lh, Ln])  # (2S, g + 1)
+        self.L = np.vstack([Lh, Ln])  # (2S, n_sub + 1)
         self.S = S
-        self.hfrac = np.array(fr) / g  # fraction of the control period
+        self.hfrac = np.array(fr) / n_sub  # fraction of the control period
         ds = {f: DiscreteRide.build(m, f * cfg.dt, ct_base) for f in sorted(set(fr))}
         self.d = ds[1.0]
         d = self.d
@@ -313,10 +197,10 @@ class RideCore:
                                 np.ascontiguousarray(dd.Gl.T), np.ascontiguousarray((bro @ dd.Gl / h).T))
         self.sub_list = [self.subs[f] for f in fr]
         self.F0 = d.F0.copy()
-        # the terrain inputs of a control step are its g + 1 samples (8 channels each, sample-major);
+        # the terrain inputs of a control step are its n_sub + 1 samples (8 channels each, sample-major);
         # the held and start-of-step inputs of the internal steps are L @ samples, folded into the
         # matrices (_fold)
-        self.nu = 8 * (g + 1)
+        self.nu = 8 * (n_sub + 1)
         self.zc_x = self.nu + 1  # first column of the state in the work array Z (see _work)
         # output matrix at a control instant: [x, w_held, tau (nb), f_lift (4)] -> outputs
         self._build_outputs()
@@ -329,30 +213,21 @@ class RideCore:
         # affine action map, exact at the nominal value (float32 passive action)
         self.a_passive = (2 * (self.ct_nom - self.ct_min) / (self.ct_max - self.ct_min) - 1).astype(np.float32)
         self.a_slope = 0.5 * (self.ct_max - self.ct_min)
-        self.a_passive64 = self.a_passive.astype(np.float64)
         self.unit_slope = 2.0 / (self.ct_max - self.ct_min)
-        self.w_comfort = -np.array([1.96, 1.96, 1.0]) / cfg.a_ref ** 2  # (1.4^2, 1.4^2, 1) / a_ref^2
+        self.w_comfort = -np.array(iso2631.COMFORT_WEIGHTS) / cfg.a_ref ** 2  # (1.4^2, 1.4^2, 1) / a_ref^2
         # terrain: the whole record in one piece when it fits in a block, else a stream of blocks
         total = None if cfg.episode_steps is None else cfg.preroll_steps + cfg.episode_steps
         block = max(int(round(TERRAIN_BLOCK_S / cfg.control_period)), 1)
         self.one_piece = total is not None and total <= block
         self.n_control = total if self.one_piece else block  # control steps of a terrain block
-        self.n_record = self.n_control * g + 1
+        self.n_record = self.n_control * n_sub + 1
         self.n_crossfade = max(1, min(int(round(TERRAIN_CROSSFADE_S / cfg.dt)), self.n_record // 2))
         self.ct_min_bars = np.repeat(self.ct_min, 2)
         self.eye_nb = np.eye(self.nb)
-        # python-float copies for single_result
-        self.w_comfort_f = self.w_comfort.tolist()
         self.a8_factor = float(iso2631.a8(1.0, EXPOSURE_HOURS))
         self.inv_nl = 1.0 / self.nl
-        self.a_passive_l = self.a_passive64.tolist()
-        self.a_slope_l = self.a_slope.tolist()
-        self.ct_nom_l = self.ct_nom.tolist()
-        self.ct_min_bars_l = self.ct_min_bars.tolist()
-        self.ct_min_l = self.ct_min.tolist()
-        self.unit_slope_l = self.unit_slope.tolist()
         self.G_neg = -self.sub_list[0].G
-        self.act_K = np.concatenate([self.a_passive64, self.a_slope, self.ct_nom, self.ct_min,
+        self.act_K = np.concatenate([self.a_passive, self.a_slope, self.ct_nom, self.ct_min,
                                      [self.lag_mean, self.lag_end]])
         self.post_K = np.concatenate([self.inv_scale, self.ct_min, self.unit_slope, self.w_comfort,
                                       [self.inv_nl, self.a8_factor, OBS_CLIP]])
@@ -366,7 +241,7 @@ class RideCore:
 
     # ------------------------------------------------------------------ fused control step
     def _build_fused(self):
-        """Matrices that advance a whole control period (g internal steps) in one product.
+        """Matrices that advance a whole control period (n_sub internal steps) in one product.
 
         The internal-step recursion is linear in (x0, inputs) apart from the damper torques tau_j
         and the tire lift-off forces fl_j of the steps, which enter through the shared matrices
@@ -380,7 +255,7 @@ class RideCore:
         tau_i (nb-dimensional) and fl_i (4).  This is the same arithmetic as the step-by-step loop
         (:meth:`_advance_steps`; the numpy path redoes vehicles with lift-off with it, the
         compiled kernel applies fl_i in the fused step) up to rounding."""
-        g, ns, nb = self.g, self.ns, self.nb
+        n_sub, ns, nb = self.n_sub, self.ns, self.nb
         sb = self.sub_list[0]
         if any(x is not sb for x in self.sub_list):  # non-uniform schedule: no fused form
             self.fused = None
@@ -393,14 +268,14 @@ class RideCore:
         bro = d.bar_rot[self.bars]
         Ct, Dt = d.tire_force_x, d.tire_force_w
         P = [np.eye(ns)]
-        for _ in range(g):
+        for _ in range(n_sub):
             P.append(Phi @ P[-1])
-        n_in = ns + 16 * g
+        n_in = ns + 16 * n_sub
         O = self.O
         Ox, Ow, Otau = O[:ns], O[ns:ns + 8], O[ns + 8:ns + 8 + nb]
-        # base: columns [x_g (ns) | r_j (g nb) | F_j (g 4) | out (n_out)]
+        # base: columns [x_g (ns) | r_j (n_sub nb) | F_j (n_sub 4) | out (n_out)]
         n_out = O.shape[1]
-        A = np.zeros((n_in, ns + g * nb + 4 * g + n_out))
+        A = np.zeros((n_in, ns + n_sub * nb + 4 * n_sub + n_out))
 
         def xj_rows(j):  # (n_in, ns): x_j base as a row-vector map
             B = np.zeros((n_in, ns))
@@ -409,43 +284,43 @@ class RideCore:
                 B[ns + 8 * i:ns + 8 * i + 8] = (P[j - 1 - i] @ Gw).T
             return B
 
-        Xg = xj_rows(g)
+        Xg = xj_rows(n_sub)
         A[:, :ns] = Xg
         c = ns
-        for j in range(g):
+        for j in range(n_sub):
             Xj = xj_rows(j)
             R = Xj @ ((Phi - np.eye(ns)).T @ bro.T) / h
             R[ns + 8 * j:ns + 8 * j + 8] += (bro @ Gw).T / h
             A[:, c + nb * j:c + nb * (j + 1)] = R
-        c += g * nb
-        for j in range(g):
+        c += n_sub * nb
+        for j in range(n_sub):
             Xj = xj_rows(j)
             F = Xj @ Ct.T
-            F[ns + 8 * g + 8 * j:ns + 8 * g + 8 * j + 8] += Dt.T
+            F[ns + 8 * n_sub + 8 * j:ns + 8 * n_sub + 8 * j + 8] += Dt.T
             A[:, c + 4 * j:c + 4 * (j + 1)] = F
-        c += 4 * g
+        c += 4 * n_sub
         OB = Xg @ Ox
-        OB[ns + 8 * (g - 1):ns + 8 * g] += Ow
+        OB[ns + 8 * (n_sub - 1):ns + 8 * n_sub] += Ow
         A[:, c:] = OB
         # corrections: H[j][i] maps tau_i to r_j, CU[j][i] tau_i to F_j (i < j)
-        H = [[((bro @ (Phi - np.eye(ns)) @ P[j - 1 - i] @ U) / h).T for i in range(j)] for j in range(g)]
-        CU = [[(Ct @ P[j - 1 - i] @ U).T for i in range(j)] for j in range(g)]
-        # final: [tau_0 .. tau_{g-1}] -> corrections in the column layout of A (zero on the r_j)
-        C = np.zeros((g * nb, A.shape[1]))
-        f0, o0 = ns + g * nb, ns + g * nb + 4 * g
-        for i in range(g):
-            Xc = (P[g - 1 - i] @ U).T  # (nb, ns)
+        H = [[((bro @ (Phi - np.eye(ns)) @ P[j - 1 - i] @ U) / h).T for i in range(j)] for j in range(n_sub)]
+        CU = [[(Ct @ P[j - 1 - i] @ U).T for i in range(j)] for j in range(n_sub)]
+        # final: [tau_0 .. tau_{n_sub-1}] -> corrections in the column layout of A (zero on the r_j)
+        C = np.zeros((n_sub * nb, A.shape[1]))
+        f0, o0 = ns + n_sub * nb, ns + n_sub * nb + 4 * n_sub
+        for i in range(n_sub):
+            Xc = (P[n_sub - 1 - i] @ U).T  # (nb, ns)
             C[nb * i:nb * (i + 1), :ns] = Xc
             C[nb * i:nb * (i + 1), o0:] = Xc @ Ox
-            for j in range(i + 1, g):
+            for j in range(i + 1, n_sub):
                 C[nb * i:nb * (i + 1), f0 + 4 * j:f0 + 4 * (j + 1)] = CU[j][i]
-        C[nb * (g - 1):, o0:] += Otau
+        C[nb * (n_sub - 1):, o0:] += Otau
         # Hc[j]: [tau_0 .. tau_{j-1}] -> r_j correction (one product per internal step)
-        Hc = [None] + [np.ascontiguousarray(np.vstack(H[j])) for j in range(1, g)]
+        Hc = [None] + [np.ascontiguousarray(np.vstack(H[j])) for j in range(1, n_sub)]
         # a last input row for a constant 1 (a column of the work array that is never overwritten):
         # the static tire loads, so that the F_j columns are the total vertical tire forces
         bias = np.zeros((1, A.shape[1]))
-        bias[0, ns + g * nb:ns + g * nb + 4 * g] = np.tile(self.F0, g)
+        bias[0, ns + n_sub * nb:ns + n_sub * nb + 4 * n_sub] = np.tile(self.F0, n_sub)
         A = np.vstack([A, bias])
         # rows in the order of the work array Z = [terrain samples | 1 | x (ns)] (see _work)
         A = np.vstack([self._fold(A[ns:n_in]), A[n_in:], A[:ns]])
@@ -466,14 +341,14 @@ class RideCore:
         # CL[j][i] fl_i to F_j (i < j), CLx fl_i to x_g and the outputs (the last one's f_lift input)
         Gl = sb.GlT.T  # (ns, 4)
         HL = [[((bro @ (Phi - np.eye(ns)) @ P[j - 1 - i] @ Gl) / h).T for i in range(j)] + [(bro @ Gl / h).T]
-              for j in range(g)]
-        CL = [[(Ct @ P[j - 1 - i] @ Gl).T for i in range(j)] for j in range(g)]
-        CLx = np.zeros((4 * g, A.shape[1]))
-        for i in range(g):
-            Xl = (P[g - 1 - i] @ Gl).T  # (4, ns)
+              for j in range(n_sub)]
+        CL = [[(Ct @ P[j - 1 - i] @ Gl).T for i in range(j)] for j in range(n_sub)]
+        CLx = np.zeros((4 * n_sub, A.shape[1]))
+        for i in range(n_sub):
+            Xl = (P[n_sub - 1 - i] @ Gl).T  # (4, ns)
             CLx[4 * i:4 * (i + 1), :ns] = Xl
             CLx[4 * i:4 * (i + 1), o0:] = Xl @ Ox
-        CLx[4 * (g - 1):, o0:] += O[ns + 8 + nb:]  # f_lift input of the outputs
+        CLx[4 * (n_sub - 1):, o0:] += O[ns + 8 + nb:]  # f_lift input of the outputs
         stack = lambda blocks, w: np.ascontiguousarray(np.vstack(blocks) if blocks else np.zeros((0, w)))  # noqa: E731
         # zero columns up to a multiple of 8: BLAS runs ~12 % faster on 128 than on 127 columns
         # (measured, N = 1024); the padding columns of the work array stay 0 and are never read
@@ -482,10 +357,10 @@ class RideCore:
         self.fused = dict(A=np.ascontiguousarray(A), Ad=np.ascontiguousarray(A[:nd]), n_dense=nd,
                           filt=filt,
                           Hc=Hc, C=np.ascontiguousarray(C), n_in=n_in, n_out=n_out,
-                          kern=(stack([m for j in range(1, g) for m in H[j]], nb),
-                                stack([m for j in range(g) for m in HL[j]], nb),
-                                stack([m for j in range(1, g) for m in CU[j]], 4),
-                                stack([m for j in range(1, g) for m in CL[j]], 4), np.ascontiguousarray(CLx)))
+                          kern=(stack([m for j in range(1, n_sub) for m in H[j]], nb),
+                                stack([m for j in range(n_sub) for m in HL[j]], nb),
+                                stack([m for j in range(1, n_sub) for m in CU[j]], 4),
+                                stack([m for j in range(1, n_sub) for m in CL[j]], 4), np.ascontiguousarray(CLx)))
 
     # ------------------------------------------------------------------ outputs
     def _build_outputs(self):
@@ -570,13 +445,10 @@ class RideCore:
         self.n_meas = len(src)
         self.obs_scale = np.array(scale + [np.nan] * self.nl)  # damping entries: see ct_from_obs
         self.inv_scale = 1.0 / np.array(scale)
-        assert self.obs_src.tolist() == list(range(self.n_meas))  # sources first (single_result relies on it)
+        assert self.obs_src.tolist() == list(range(self.n_meas))  # sources first (post relies on it)
         self.i_iso0 = self.i_wu[0]
         assert self.i_wu == list(range(self.i_iso0, self.i_iso0 + 10))
-        self.inv_scale_l = self.inv_scale.tolist()
         assert self.i_rotc == list(range(self.i_rotc[0], self.i_rotc[0] + self.nl))  # (post reads a run)
-        self.obs_hi32 = np.array([OBS_CLIP] * self.n_meas + [1.0] * self.nl, dtype=np.float32)
-        self.obs_lo32 = -self.obs_hi32
         self.n_obs = len(names)
 
     def coords(self, x: np.ndarray) -> dict:
@@ -618,10 +490,10 @@ class RideCore:
                 getattr(st, a)[st.n:] = getattr(st, a)[:1]
 
     def _a2ct(self, a: np.ndarray) -> np.ndarray:
-        """Commanded Ct of an already clipped float64 action (the step's map; single_result's
-        Python-float loop in ``advance`` does the same arithmetic).  Never below Ct_min, so that
+        """Commanded Ct of an already clipped float64 action (the step's map; the kernel's ``act``
+        does the same arithmetic).  Never below Ct_min, so that
         dC >= 0 (dissipative); a in [-1, 1] cannot exceed Ct_max beyond rounding."""
-        ct = a - self.a_passive64
+        ct = a - self.a_passive  # (float32 -> float64: exact)
         ct *= self.a_slope
         ct += self.ct_nom
         np.maximum(ct, self.ct_min, out=ct)
@@ -696,19 +568,19 @@ class RideCore:
         self.pre = None
         if self.fused is None or self.cfg.preroll_steps < 2:
             return
-        g, S, ns = self.g, self.S, self.ns
+        n_sub, S, ns = self.n_sub, self.S, self.ns
         dn = DiscreteRide.build(self.model, self.cfg.dt, self.model.ct_bar)
         Phi, Gw, Ct, Dt = dn.Phi, dn.Gw, dn.tire_force_x, dn.tire_force_w
         mats = {}
         for B in sorted({1, PREROLL_BLOCK}):
-            n_int = g * B
+            n_int = n_sub * B
             P = [np.eye(ns)]
             for _ in range(n_int):
                 P.append(Phi @ P[-1])
             A = np.zeros((ns + 16 * S * B, ns + 4 * n_int))
             A[:ns, :ns] = P[n_int].T
             for i in range(n_int):
-                k, j = divmod(i, g)
+                k, j = divmod(i, n_sub)
                 rh = ns + 16 * S * k + 8 * j  # held input of internal step i
                 rn = ns + 16 * S * k + 8 * (S + j)  # start-of-step input of internal step i
                 A[rh:rh + 8, :ns] = (P[n_int - 1 - i] @ Gw).T
@@ -720,7 +592,7 @@ class RideCore:
             mats[B] = np.ascontiguousarray(np.vstack([A[:ns]] + [self._fold(A[ns + 16 * S * k:ns + 16 * S * (k + 1)])
                                                                  for k in range(B)]))
         self.pre = mats
-        self.negF0_pre = {B: -np.tile(self.F0, g * B) for B in mats}
+        self.negF0_pre = {B: -np.tile(self.F0, n_sub * B) for B in mats}
 
     def _fast_preroll(self, sub: BatchState, n: int) -> np.ndarray:
         """Advance sub by n passive control steps (linear model); True for rows where a tire would
@@ -754,42 +626,12 @@ class RideCore:
         not its arithmetic, sets its speed); every row goes through the same operations, so a
         vehicle's numbers do not depend on the other rows (see the module docstring)."""
         single = st.n == 1  # one vehicle and its mirrored dummy row
-        if single:  # the same arithmetic on Python floats (4 links: a numpy call costs more)
-            c_app = st.c_app[0].tolist()
-            al, lm, le = [], self.lag_mean, self.lag_end
-            cp, ce = [], []
-            for v, ap, sl, cn, cm, c0 in zip(action[0].tolist(), self.a_passive_l, self.a_slope_l,
-                                             self.ct_nom_l, self.ct_min_l, c_app):
-                v = float(v)
-                v = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
-                al.append(v)
-                c = (v - ap) * sl + cn
-                if c < cm:
-                    c = cm
-                if le:
-                    d = c0 - c
-                    cp.append(d * lm + c)
-                    ce.append(d * le + c)
-                else:
-                    cp.append(c)
-                    ce.append(c)
-            cb = [c for c in cp for _ in (0, 1)]
-            db = [c - m for c, m in zip(cb, self.ct_min_bars_l)]
-            row = cb + db + al + ce
-            arr = np.array((row, row))  # one array, four views: [c_bars | dC | a | c_end]
-            nb, nl = self.nb, self.nl
-            c_bars, dC = arr[:, :nb], arr[:, nb:2 * nb]
-            a, c_end = arr[:, 2 * nb:2 * nb + nl], arr[:, 2 * nb + nl:]
-            if st.k[0] >= st.kend[0]:
-                self._refill(st)
-        elif self.kernel and action.dtype == np.float32:  # compiled: the same arithmetic, one pass
-            R = action.shape[0]
-            wk = self._work(st, R)
+        R = action.shape[0]
+        wk = self._work(st, -1 if single else R)
+        c_bars, dC = wk["c_bars"], wk["dC"]
+        if self.kernel and action.dtype == np.float32:  # compiled: the same arithmetic, one pass
             a, c_end = np.empty((R, self.nl)), np.empty((R, self.nl))
-            c_bars, dC = wk["c_bars"], wk["dC"]
             _damper.act(action, st.c_app, self.act_K, a, c_end, c_bars, dC, self.nl)
-            if (st.k >= st.kend).any():
-                self._refill(st)
         else:
             a = np.maximum(action, -1.0, dtype=np.float64)
             np.minimum(a, 1.0, out=a)
@@ -803,15 +645,10 @@ class RideCore:
                 c_end = dlt
             else:
                 c_phys = c_end = c_cmd
-            R = a.shape[0]
-            wk = self._work(st, R)
-            c_bars, dC = wk["c_bars"], wk["dC"]
             c_bars.reshape(R, self.nl, 2)[:] = c_phys[:, :, None]  # (R, nb): both bars of a link
             np.subtract(c_bars, self.ct_min_bars, out=dC)  # commanded damping above the matrices' Ct_min
-            if (st.k >= st.kend).any():
-                self._refill(st)
-        if single:
-            wk = self._work(st, -1)
+        if (st.k >= st.kend).any():
+            self._refill(st)
         # two work arrays W0, W1 = [terrain samples | 1 | x_g (ns) | the step's other results]: a
         # step reads Z = [inputs | 1 | x] of one and writes its results into the other, whose x_g
         # columns are the next step's state (no copy of the state; see _work)
@@ -855,7 +692,7 @@ class RideCore:
         control step (U)."""
         st.W[r, :, :4] = z
         st.W[r, :, 4:] = zdot
-        win = np.lib.stride_tricks.sliding_window_view(st.W[r], self.g + 1, axis=0)[::self.g]  # (K, 8, g+1)
+        win = np.lib.stride_tricks.sliding_window_view(st.W[r], self.n_sub + 1, axis=0)[::self.n_sub]  # (K, 8, n_sub+1)
         st.U[:, r] = np.swapaxes(win, 1, 2).reshape(len(win), -1)
 
     def _refill(self, st: BatchState) -> None:
@@ -885,7 +722,7 @@ class RideCore:
         if Winv is not None and lift.any():  # numpy path: vehicles with lift-off take the internal steps one by one
             rows = np.nonzero(lift)[0]
             rr = rows if len(rows) > 1 else np.repeat(rows, 2)  # >= 2 rows: same BLAS kernel
-            if isinstance(Winv, _BatchLU):
+            if isinstance(Winv, BatchLU):
                 Wr = Winv.inverse_rows(rr)
             else:  # (R, nb, nb) or one (1, nb, nb) matrix (broadcast)
                 Wr = Winv[rr] if Winv.shape[0] > 1 else Winv
@@ -896,15 +733,15 @@ class RideCore:
 
     def _fold(self, A_in: np.ndarray) -> np.ndarray:
         """Rows of a matrix acting on the held and start-of-step inputs of the internal steps of one
-        control step ((2S 8, ncol), input-major) -> rows acting on its g + 1 terrain samples
-        ((g + 1) 8, ncol): the inputs are L @ samples per channel."""
+        control step ((2S 8, ncol), input-major) -> rows acting on its n_sub + 1 terrain samples
+        ((n_sub + 1) 8, ncol): the inputs are L @ samples per channel."""
         A3 = A_in.reshape(2 * self.S, 8, -1)
-        return np.einsum("ms,mcn->scn", self.L, A3).reshape(8 * (self.g + 1), -1)
+        return np.einsum("ms,mcn->scn", self.L, A3).reshape(8 * (self.n_sub + 1), -1)
 
     def _held(self, samples: np.ndarray) -> np.ndarray:
-        """(R, 8 (g + 1)) terrain samples of a control step -> (R, 2S, 8) held and start-of-step
+        """(R, 8 (n_sub + 1)) terrain samples of a control step -> (R, 2S, 8) held and start-of-step
         inputs of its internal steps (the step-by-step path)."""
-        return np.matmul(self.L, samples.reshape(-1, self.g + 1, 8))
+        return np.matmul(self.L, samples.reshape(-1, self.n_sub + 1, 8))
 
     def _work(self, st: BatchState, key: int) -> dict:
         """Work arrays of a batch of ``key`` rows (-1: a single vehicle's two rows), kept with the
@@ -917,16 +754,16 @@ class RideCore:
             nb = self.nb
             no_lift = np.zeros(R, dtype=bool)
             no_lift.flags.writeable = False
-            # two work arrays [terrain samples (8 (g + 1)) | 1 | x_g (ns) | r_j, F_j, outputs]: a step
+            # two work arrays [terrain samples (8 (n_sub + 1)) | 1 | x_g (ns) | r_j, F_j, outputs]: a step
             # reads Z = [samples | 1 | x] of one and writes Y = [x_g | ...] into the other (advance)
             zx, ns = self.zc_x, self.ns
             W = [np.zeros((R, zx + max(ncol, ns))) for _ in (0, 1)]
             for w in W:
                 w[:, zx - 1] = 1.0  # the constant input of the fused product (static tire loads)
             wk = dict(Z=[w[:, :zx + ns] for w in W], Y=[w[:, zx:zx + ncol] for w in W],
-                      xv=[w[:, zx:zx + ns] for w in W], taus=np.zeros((R, self.g * nb)), no_lift=no_lift,
+                      xv=[w[:, zx:zx + ns] for w in W], taus=np.zeros((R, self.n_sub * nb)), no_lift=no_lift,
                       power=np.zeros(R), c_bars=np.zeros((R, nb)), dC=np.zeros((R, nb)), lf=np.zeros(R),
-                      fls=np.zeros((R, 4 * self.g)))
+                      fls=np.zeros((R, 4 * self.n_sub)))
             if R >= GJ_MIN_ROWS and not self.kernel:
                 wk.update(M=np.zeros((nb, nb, R)), T=np.zeros((nb, nb, R)))
             wk["single"] = key == -1
@@ -936,7 +773,7 @@ class RideCore:
     def _implicit_inverse(self, dC: np.ndarray, wk: dict):
         """The implicit damper solve of this control step, s = (I - G diag(dC))^-1 r, for every row
         of dC (R, nb): an array of inverses (R, nb, nb) (or one (1, nb, nb) for a single vehicle),
-        or for large batches a :class:`_BatchLU`.  Use it through :func:`_solve`.
+        or for large batches a :class:`BatchLU`.  Use it through :func:`_solve`.
 
         Up to GJ_MIN_ROWS rows: LAPACK (numpy.linalg.inv), one call per matrix.  For larger
         batches an LU factorisation vectorised over the batch (two solves per control step cost
@@ -961,16 +798,16 @@ class RideCore:
             np.multiply(lk[:, None, :], A[k, k + 1:][None, :, :], out=t)
             A[k + 1:, k + 1:] -= t
             A[k + 1:, k] = lk
-        return _BatchLU(A, 1.0 / A.reshape(nb * nb, R)[::nb + 1], self.G_neg, dC)
+        return BatchLU(A, 1.0 / A.reshape(nb * nb, R)[::nb + 1], self.G_neg, dC)
 
     def _advance_fused(self, Z, dC, c_bars, Winv, wk, nxt):
         fz = self.fused
-        g, ns, nb = self.g, self.ns, self.nb
+        n_sub, ns, nb = self.n_sub, self.ns, self.nb
         R = Z.shape[0]
         Y = wk["Y"][nxt]  # (into the other work array: see advance)
-        # [x_g (ns) | r_j (g nb) | F_j (4 g) | out (n_out)]: the tau-free parts
-        if self.kernel:  # a dense product over the inputs and the vehicle states, the filters' column blocks
-            nd = fz["n_dense"]
+        # [x_g (ns) | r_j (n_sub nb) | F_j (4 n_sub) | out (n_out)]: the tau-free parts
+        if self.kernel and _DGEMM is not None:  # a dense product over the inputs and the vehicle states,
+            nd = fz["n_dense"]  # the filters' column blocks
             np.matmul(Z[:, :nd], fz["Ad"], out=Y)
             Zf = Z[:, nd:]
             for c0, c1, Af in fz["filt"]:
@@ -978,18 +815,18 @@ class RideCore:
         else:
             np.matmul(Z, fz["A"], out=Y)
         taus = wk["taus"]
-        f0 = ns + g * nb
-        o0 = f0 + 4 * g
+        f0 = ns + n_sub * nb
+        o0 = f0 + 4 * n_sub
         lift = None
         if Winv is None:  # compiled kernel: torques, lift-off, mean dissipated power of every row
             power, lf = wk["power"], wk["lf"]
-            if _damper.solve(Y, ns, f0, *fz["kern"], self.G_neg, dC, c_bars, taus, wk["fls"], power, lf, g):
+            if _damper.solve(Y, ns, f0, *fz["kern"], self.G_neg, dC, c_bars, taus, wk["fls"], power, lf, n_sub):
                 lift = lf > 0.0
             power = power.copy()
         else:
             Hc = fz["Hc"]
             ss = None
-            for j in range(g):
+            for j in range(n_sub):
                 r = Y[:, ns + nb * j:ns + nb * (j + 1)]
                 if j:
                     r = r + taus[:, :nb * j] @ Hc[j]
@@ -1005,9 +842,9 @@ class RideCore:
                 power = np.matmul(ss[:, None, :], c_bars[:, :, None])[:, 0, 0]
             else:  # (no stacked BLAS calls in large batches: see _solve)
                 power = np.einsum("ij,ij->i", ss, c_bars)
-            power *= 1.0 / g
+            power *= 1.0 / n_sub
         # the damper torques' share (C is zero on the r_j columns, already used)
-        if R >= GJ_MIN_ROWS and self.kernel:  # accumulated into Y by BLAS dgemm (beta = 1), in place
+        if R >= GJ_MIN_ROWS and self.kernel and _DGEMM is not None:  # into Y by BLAS dgemm (beta = 1), in place
             _damper.gemm_acc(_DGEMM, taus, fz["C"], Y)
         else:
             Y += taus @ fz["C"]
@@ -1091,7 +928,7 @@ class RideCore:
         st.acc_w += aw
         rot = out[:, self.i_rotc]
         rot *= rot
-        trav2 = rot[:, 0].copy()  # mean square over the links, summed in link order (see single_result)
+        trav2 = rot[:, 0].copy()  # mean square over the links, summed in link order (as the kernel's post)
         for i in range(1, self.nl):
             trav2 += rot[:, i]
         trav2 *= self.inv_nl
@@ -1105,64 +942,6 @@ class RideCore:
         r_rate = (_da(step_info) ** 2).mean(axis=1) * -cfg.w_rate if cfg.w_rate else zero
         reward = comfort + r_rot + r_trav + r_rate if (cfg.w_rot or cfg.w_travel or cfg.w_rate) else comfort
         return reward, dict(reward_comfort=comfort, reward_rot=r_rot, reward_travel=r_trav, reward_rate=r_rate)
-
-    def single_result(self, o: list, st: BatchState, si: dict, acc: list):
-        """Observation, reward and info of a single vehicle (row 0) after :meth:`advance`.
-
-        The same arithmetic as :meth:`observe`, :meth:`reward_and_metrics` and :meth:`metrics`, in
-        the same order, on Python floats (``o = out[0].tolist()``): for one vehicle a numpy call
-        costs more than its arithmetic.  ``acc`` holds the episode sums [10 squares, travel,
-        power] and is updated in place.  A test checks equality with the batched path."""
-        cfg = self.cfg
-        i0 = self.i_iso0
-        aw = [v * v for v in o[i0:i0 + 10]]
-        for i in range(10):
-            acc[i] += aw[i]
-        rot = [o[i] for i in self.i_rotc]
-        trav2 = rot[0] * rot[0]
-        for v in rot[1:]:
-            trav2 += v * v
-        trav2 *= self.inv_nl
-        acc[10] += trav2
-        power = float(si["power"][0])
-        acc[11] += power
-        wc0, wc1, wc2 = self.w_comfort_f
-        comfort = aw[0] * wc0 + aw[1] * wc1 + aw[2] * wc2
-        if cfg.w_rot or cfg.w_travel or cfg.w_rate:
-            r_rot = (aw[3] + aw[4]) * (-cfg.w_rot / cfg.a_ref ** 2) if cfg.w_rot else 0.0
-            r_trav = trav2 * (-cfg.w_travel / SCALE_BAR_ROT ** 2) if cfg.w_travel else 0.0
-            if cfg.w_rate:
-                d = _da(si)[0].tolist()
-                sq = d[0] * d[0]
-                for v in d[1:]:
-                    sq += v * v
-                r_rate = sq / self.nl * -cfg.w_rate
-            else:
-                r_rate = 0.0
-            reward = comfort + r_rot + r_trav + r_rate
-        else:
-            r_rot = r_trav = r_rate = 0.0
-            reward = comfort
-        ep = int(st.ep[0])
-        n = ep if ep > 1 else 1
-        sq = math.sqrt
-        rms = [sq(v / n) for v in acc[:10]]
-        x, y = 1.4 * rms[0], 1.4 * rms[1]
-        av = sq(x * x + y * y + rms[2] * rms[2])
-        c_app = st.c_app[0]
-        obs = [v * s for v, s in zip(o, self.inv_scale_l)]  # the sources are out[:n_meas]
-        obs += [(c - m) * u - 1.0 for c, m, u in zip(c_app.tolist(), self.ct_min_l, self.unit_slope_l)]
-        obs = np.array(obs, dtype=np.float32)  # clipping after the (monotonic) cast: same as observe()
-        np.minimum(obs, self.obs_hi32, out=obs)
-        np.maximum(obs, self.obs_lo32, out=obs)
-        info = {"reward_comfort": comfort, "reward_rot": r_rot, "reward_travel": r_trav, "reward_rate": r_rate,
-                "rms_weighted": {"x": rms[0], "y": rms[1], "z": rms[2], "roll": rms[3], "pitch": rms[4]},
-                "rms_unweighted": {"x": rms[5], "y": rms[6], "z": rms[7], "roll": rms[8], "pitch": rms[9]},
-                "a_v": av, "A8": av * self.a8_factor, "damper_power": power, "mean_damper_power": acc[11] / n,
-                "travel_rms": sq(acc[10] / n), "lift_off": bool(si["lift"][0]),
-                "episode_time": ep * cfg.control_period, "bar_rot": np.array(rot), "ct_applied": c_app.copy(),
-                "seat_acc": np.array([o[i] for i in self.i_acc])}
-        return obs, reward, info
 
     def post(self, out, st: BatchState, si: dict):
         """Observation (R, n_obs) and metrics (R, 16) of every row after :meth:`advance` (with the
@@ -1202,42 +981,6 @@ class RideCore:
             lift_off=np.zeros(R, dtype=bool) if step_info is None else step_info["lift"],
             bar_rot=out[:, self.i_rotc], ct_applied=st.c_app.copy(), seat_acc=out[:, self.i_acc],
             episode_time=st.ep * self.cfg.control_period)
-
-
-class _BatchLU:
-    """LU factors (unit lower L below the diagonal, U on and above it) of I - G diag(dC) for a
-    large batch, batch last (nb, nb, R), from RideCore._implicit_inverse."""
-
-    __slots__ = ("A", "ipiv", "G_neg", "dC")
-
-    def __init__(self, A, ipiv, G_neg, dC):
-        self.A, self.ipiv, self.G_neg, self.dC = A, ipiv, G_neg, dC
-
-    def solve(self, r: np.ndarray) -> np.ndarray:
-        A, ipiv = self.A, self.ipiv
-        nb = A.shape[0]
-        x = np.ascontiguousarray(r.T)  # (nb, R)
-        for k in range(nb - 1):  # forward: L y = r
-            x[k + 1:] -= A[k + 1:, k] * x[k]
-        for k in range(nb - 1, -1, -1):  # backward: U s = y
-            x[k] *= ipiv[k]
-            if k:
-                x[:k] -= A[:k, k] * x[k]
-        return x.T
-
-    def inverse_rows(self, rows) -> np.ndarray:
-        """(len(rows), nb, nb) inverses for a few rows (LAPACK), e.g. those redone step by step."""
-        dC = self.dC[rows]
-        return _inv(np.eye(self.A.shape[0]) + self.G_neg[None] * dC[:, None, :])
-
-
-def _solve(Winv, r: np.ndarray) -> np.ndarray:
-    """s = Winv r for every row of r (R, nb): Winv from RideCore._implicit_inverse, an array
-    (R, nb, nb) or (1, nb, nb) (numpy's stacked matmul, one BLAS call per matrix: small batches
-    only, so that a multi-threaded BLAS is not dispatched a thousand 8 x 8 products) or a _BatchLU."""
-    if isinstance(Winv, _BatchLU):
-        return Winv.solve(r)
-    return np.matmul(Winv, r[:, :, None])[:, :, 0]
 
 
 def _da(step_info: dict) -> np.ndarray:

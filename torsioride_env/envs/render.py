@@ -14,10 +14,9 @@ def render_frame(env) -> np.ndarray:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    core = env.core
-    out = np.asarray(env._last)  # the last step's outputs (core.out_index order)
-    p = core.params
-    q = core.coords(env._st.x[0])  # m, rad
+    vs = env.vehicle_state()  # the public face only
+    p = env.model.params
+    q = vs["q"]  # m, rad
     fig = Figure(figsize=(6.4, 3.6), dpi=100)
     FigureCanvasAgg(fig)
     ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
@@ -32,15 +31,15 @@ def render_frame(env) -> np.ndarray:
         ax1.add_patch(matplotlib.patches.Circle((x0, zu), 0.35, fill=False, lw=2))
         ax1.plot([x0, x0], [zu, zc - th * x0], color="gray", lw=1)
     ax1.set_xlim(xr - 1.2, xf + 1.2); ax1.set_ylim(-0.2, 2.0); ax1.set_aspect("equal")
-    ax1.set_title(f"pitch plane (x{_EXAG:g})  t={env._st.ep[0] * core.cfg.control_period:.2f} s", fontsize=8)
+    ax1.set_title(f"pitch plane (x{_EXAG:g})  t={vs['episode_time']:.2f} s", fontsize=8)
     # roll plane (rear view), front axle
     ph = _EXAG * q["phi_s"]
     ys = np.array([-1.2, 1.2])
     ax2.plot(ys, zc + ph * ys, lw=6, color="tab:blue")
     pu = _EXAG * q["phi_uf"]
     ax2.plot(ys * 0.9, 0.4 + _EXAG * q["z_uf"] + pu * ys * 0.9, lw=3, color="k")
-    txt = "\n".join(f"Ct link{i + 1}: {c:8.0f} N m s/rad" for i, c in zip(core.links, env._st.c_app[0]))
-    acc = out[core.i_acc]
+    txt = "\n".join(f"Ct link{i + 1}: {c:8.0f} N m s/rad" for i, c in zip(env.links, vs["ct_applied"]))
+    acc = vs["seat_acc"]
     txt += f"\nseat acc x,y,z: {acc[0]:+.2f} {acc[1]:+.2f} {acc[2]:+.2f} m/s2"
     ax2.text(-1.9, 1.95, txt, fontsize=6, va="top", family="monospace")
     ax2.set_xlim(-2.0, 2.0); ax2.set_ylim(-0.2, 2.0); ax2.set_aspect("equal")

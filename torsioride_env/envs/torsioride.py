@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import gymnasium as gym
 
-from .core import RideConfig
-from ._common import get_core, info_arrays, info_row, make_spaces
+from .core import DEFAULT_CT_RANGE, RideConfig
+from ._common import RideFace, get_core, info_arrays, info_row, make_spaces, post_info_row
 
 
 def check_spec_steps(spec, cfg: RideConfig, max_episode_steps=None):
@@ -25,12 +23,13 @@ def check_spec_steps(spec, cfg: RideConfig, max_episode_steps=None):
 def check_action(a: np.ndarray) -> None:
     """Actions are finite numbers (values outside [-1, 1] are clipped; NaN is refused before any
     vehicle moves, so the environment stays usable)."""
-    if np.isnan(a).any():
+    s = a.sum()
+    if s != s and np.isnan(a).any():  # (the sum is NaN if an entry is: one reduction in the usual case)
         bad = np.nonzero(np.isnan(a).reshape(a.shape[0], -1).any(axis=1))[0].tolist()
         raise ValueError(f"the action contains NaN (vehicle rows {bad}); actions must be numbers in [-1, 1]")
 
 
-class TorsioRideEnv(gym.Env):
+class TorsioRideEnv(RideFace, gym.Env):
     r"""
     ## Description
     A 3-D linear ride model of an articulated forestry skidder (sprung mass, two axles, four
@@ -44,9 +43,12 @@ class TorsioRideEnv(gym.Env):
     ISO 2631-1 filters folded into the state, implicit damper torque, tire lift-off); all vehicles
     share one set of matrices built with Ct_min, the commanded damping above Ct_min enters
     implicitly (see :mod:`torsioride_env.envs.core`).  The physics runs at the internal step
-    ``dt`` (default 2 ms; the first internal step after each control instant is split into
-    ``dt * (1/4, 1/4, 1/2)`` to resolve the damping jump), the agent acts every
-    ``control_period`` (default 10 ms).
+    ``dt`` (default 5 ms), the agent acts every ``control_period`` (default 10 ms).
+
+    The public face (``env.unwrapped``; also on :class:`TorsioRideVectorEnv`): ``config``
+    (:class:`RideConfig`), ``model`` (the :class:`torsioride_env.model.RideModel`), ``links``,
+    ``ct_nominal``, ``ct_bounds``, ``action_to_ct``, ``ct_to_action``, ``passive_action``,
+    ``obs_names``, ``obs_scale``, and for the single env ``vehicle_state()``.
 
     ## Action Space
     ``Box(-1, 1, (n,), float32)``, one entry per suspension link of the suspended axle(s): links
@@ -144,7 +146,7 @@ class TorsioRideEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
 
     def __init__(self, axle="both", load="unloaded", speed_kmh=5.0, roughness=1.0, control_period=0.01,
-                 dt=0.005, episode_s=30.0, preroll_s=5.0, ct_range=(0.1, 10.0), actuator_lag=0.015,
+                 dt=0.005, episode_s=30.0, preroll_s=5.0, ct_range=DEFAULT_CT_RANGE, actuator_lag=0.015,
                  obs_mode="sensors", a_ref=1.0, w_rot=0.0, w_travel=0.0, w_rate=0.0, render_mode=None):
         self.config = RideConfig(axle=axle, load=load, speed_kmh=speed_kmh, roughness=roughness,
                                  control_period=control_period, dt=dt, episode_s=episode_s, preroll_s=preroll_s,
@@ -158,19 +160,10 @@ class TorsioRideEnv(gym.Env):
         self.core = get_core(self.config)
         self.action_space, self.observation_space = make_spaces(self.core)
         self._st = None
-        self._rows2 = None
-        self._last = None
-        self._acc = None
+        self._last = None  # outputs of the last step (vehicle_state)
+        self._a2 = np.zeros((2, self.core.nl), dtype=np.float32)  # the action of the vehicle and its dummy row
 
     # ------------------------------------------------------------------ public helpers
-    @property
-    def obs_names(self) -> list[str]:
-        return list(self.core.obs_names)
-
-    @property
-    def obs_scale(self) -> np.ndarray:
-        return self.core.obs_scale.copy()
-
     def passive_action(self) -> np.ndarray:
         """The action that applies exactly the nominal passive damping on every link."""
         return self.core.a_passive.copy()
@@ -178,6 +171,17 @@ class TorsioRideEnv(gym.Env):
     def ct_from_action(self, action) -> np.ndarray:
         """Commanded damping (N m s/rad per link) of an action."""
         return self.core.action_to_ct(np.asarray(action, dtype=np.float64)[None])[0]
+
+    def vehicle_state(self) -> dict:
+        """The vehicle after the last reset/step: ``q`` generalised coordinates (dict over
+        ``model.COORDS``, m and rad), ``ct_applied`` applied damping per link (N m s/rad),
+        ``seat_acc`` raw seat accelerations x, y, z, roll, pitch (m/s^2, rad/s^2), ``episode_time`` (s)."""
+        if self._st is None:
+            raise gym.error.ResetNeeded("call reset() first")
+        c, st = self.core, self._st
+        return {"q": c.coords(st.x[0]), "ct_applied": st.c_app[0].copy(),
+                "seat_acc": np.array([self._last[i] for i in c.i_acc]),
+                "episode_time": int(st.ep[0]) * self.config.control_period}
 
     def ct_from_unit(self, u) -> np.ndarray:
         """Damping (N m s/rad) of ``damping_link`` observation entries."""
@@ -192,27 +196,32 @@ class TorsioRideEnv(gym.Env):
         if self._st is None:
             self._st = core.new_state(1)
         out = core.reset_rows(self._st, np.array([0]), [self.np_random], [seed])
-        self._acc = [0.0] * 12  # episode sums: 10 squared ISO signals, travel, damper power
         met = core.metrics(out, self._st)
-        self._last = out[0].tolist()
+        self._last = out[0].copy()
         obs = core.observe(out[:1], self._st.c_app[:1])[0]
         return obs, info_row(info_arrays(core, None, met), 0)
 
     def step(self, action):
         if self._st is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        core = self.core
-        a = np.asarray(action, dtype=np.float32).reshape(1, core.nl)
-        check_action(a)
-        st = self._st
-        out, si = core.advance(st, a, check=False)  # steps two rows: see core's "Bit-exactness"
-        o = out[0].tolist()
-        if not math.isfinite(sum(o)):
-            core._non_finite(out, st)
-        self._last = o  # outputs of this step, for render()
-        obs, reward, info = core.single_result(o, st, si, self._acc)
+        core, st, a = self.core, self._st, self._a2
+        a1 = np.asarray(action, dtype=np.float32).reshape(1, core.nl)
+        check_action(a1)
+        a[:] = a1  # the same batch path as the vector env, on the vehicle and its dummy row
+        post = core.post_ok
+        out, si = core.advance(st, a, check=not post)
+        if post:  # compiled observation, reward and metrics
+            obs, met = core.post(out, st, si)
+            info = post_info_row(core, out, st, si, met)
+            reward = info["reward_comfort"]
+        else:
+            reward, terms = core.reward_and_metrics(out, st, si)
+            info = info_row(info_arrays(core, terms, core.metrics(out, st, si)), 0)
+            obs = core.observe(out[:1], st.c_app[:1])
+            reward = float(reward[0])
+        self._last = out[0].copy()
         n = self.config.episode_steps
-        return obs, reward, False, n is not None and int(st.ep[0]) >= n, info
+        return obs[0], reward, False, n is not None and int(st.ep[0]) >= n, info
 
     def render(self):
         if self.render_mode is None:

@@ -8,12 +8,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .core import RideConfig
-from ..model import SEAT_OUTPUTS
-from ._common import get_core, info_arrays, make_spaces, with_masks
+from ._common import RideFace, get_core, info_arrays, make_spaces, post_info, with_masks
 from .torsioride import check_action, check_spec_steps
 
 
-class TorsioRideVectorEnv(VectorEnv):
+class TorsioRideVectorEnv(RideFace, VectorEnv):
     """``num_envs`` vehicles of :class:`TorsioRideEnv` in one batch (numpy).
 
     Same keyword arguments as :class:`TorsioRideEnv` plus ``num_envs`` and ``max_episode_steps``
@@ -23,7 +22,8 @@ class TorsioRideVectorEnv(VectorEnv):
     later autoresets continue each vehicle's generator, so vehicle i reproduces a single
     environment reset with seed s + i (``SyncVectorEnv`` semantics) exactly, bit for bit.
     ``info`` holds every key of the single environment's info as an array over vehicles, with
-    Gymnasium's ``_key`` masks.
+    Gymnasium's ``_key`` masks.  The public face of :class:`TorsioRideEnv` (``config``, ``model``,
+    ``links``, ``ct_nominal``, ``ct_bounds``, ``action_to_ct``, ``ct_to_action``) is here too.
     """
 
     metadata = {"render_modes": [], "render_fps": 100, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -57,14 +57,6 @@ class TorsioRideVectorEnv(VectorEnv):
         self._ones = np.ones(self.num_envs, dtype=bool)
         self._started = False
         self._out_last = np.zeros((self._st.x.shape[0], self.core.O.shape[1]))
-
-    @property
-    def obs_names(self):
-        return list(self.core.obs_names)
-
-    @property
-    def obs_scale(self):
-        return self.core.obs_scale.copy()
 
     def passive_action(self) -> np.ndarray:
         return np.tile(self.core.a_passive, (self.num_envs, 1))
@@ -176,19 +168,12 @@ class TorsioRideVectorEnv(VectorEnv):
         N = self.num_envs
         out, si = core.advance(st, actions if N > 1 else np.vstack([actions, actions]), check=False)
         obs, met = core.post(out, st, si)
-        z = np.zeros(N)
-        info = {"reward_comfort": met[:N, 0], "reward_rot": z, "reward_travel": z.copy(), "reward_rate": z.copy(),
-                "rms_weighted": {a: met[:N, 1 + i] for i, a in enumerate(SEAT_OUTPUTS)},
-                "rms_unweighted": {a: met[:N, 6 + i] for i, a in enumerate(SEAT_OUTPUTS)},
-                "a_v": met[:N, 11], "A8": met[:N, 12], "damper_power": si["power"][:N],
-                "mean_damper_power": met[:N, 14], "travel_rms": met[:N, 13], "lift_off": si["lift"][:N].copy(),
-                "episode_time": st.ep[:N] * core.cfg.control_period, "bar_rot": out[:N, core.i_rotc],
-                "ct_applied": st.c_app[:N].copy(), "seat_acc": out[:N, core.i_acc]}
+        info = post_info(core, out, st, si, met, N)
         self._si = None
         terminated = np.zeros(N, dtype=bool)
         truncated = self._truncated()
         self._autoreset = terminated | truncated
-        return obs[:N], met[:N, 0].copy(), terminated, truncated, with_masks(info, self._ones)
+        return obs[:N], info["reward_comfort"].copy(), terminated, truncated, with_masks(info, self._ones)
 
     _si = None
 
