@@ -163,12 +163,11 @@ def best_constant(env) -> ConstantController:
 
 
 def _state_index(names: list[str], coord: str, kind: str) -> int:
-    """Index of the position (kind="q") or velocity (kind="qd") of ``coord`` in obs_names."""
-    pats = {"q": [f"q_{coord}", f"q[{coord}]", f"{coord}", f"pos_{coord}"],
-            "qd": [f"qd_{coord}", f"qd[{coord}]", f"{coord}_dot", f"d{coord}", f"v_{coord}", f"{coord}'"]}[kind]
-    for p in pats:
-        if p in names:
-            return names.index(p)
+    """Index of the position (kind="q": ``q_<coord>``) or velocity (kind="qd": ``qd_<coord>``) of
+    ``coord`` in obs_names (the "state" observation's names)."""
+    name = f"{kind}_{coord}"
+    if name in names:
+        return names.index(name)
     raise KeyError(f"observation has no {kind} entry for coordinate {coord!r} (obs_names: {names})")
 
 

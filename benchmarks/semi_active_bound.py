@@ -78,6 +78,7 @@ from scipy.linalg import block_diag, solve_continuous_are
 from scipy.optimize import least_squares
 
 from torsioride_env import iso2631, spectral, terrain
+from torsioride_env.envs.config import DEFAULT_CT_RANGE
 from torsioride_env.model import assemble
 from torsioride_env.params import load_params
 from torsioride_env.simulate import ContinuousRide
@@ -85,7 +86,7 @@ from torsioride_env.simulate import ContinuousRide
 from agents.controllers import comfort_lqr_gain, comfort_q
 
 AXES = ("x", "y", "z", "roll", "pitch")
-KW = np.array([1.96, 1.96, 1.0])  # a_v^2 weights of x, y, z
+KW = np.array(iso2631.COMFORT_WEIGHTS)  # a_v^2 weights of x, y, z
 
 
 def fit_shaping(f, target, n_poles=5, trials=20):
@@ -207,7 +208,7 @@ class Plant:
         R = np.einsum("bi,fik->fbk", self.model.Jt[self.bars], X[:, n:2 * n])
         return H, U, R, Acl
 
-    def realisable(self, U, R, ct_range=(0.1, 10.0)):
+    def realisable(self, U, R, ct_range=DEFAULT_CT_RANGE):
         """Per bar, for the Gaussian closed loop: the fraction of time the requested total bar
         torque T = ct_nom r + u_a is non-dissipative (T r < 0), and the fraction it is exactly
         realisable by a damper with Ct in ct_range x ct_nom (T / r in [Ct_min, Ct_max]; T / r of
@@ -441,7 +442,7 @@ def main(argv=None):
         nc0 = pl.metrics(pl.noncausal(0.0)[0])
         for lab, m in (("passive", m0), ("best LQR", m_b)) + ((("terr. LQR", best_c[1]),) if best_c else ()) \
                 + (("noncausal", nc0),):
-            s = np.array([1.96 * m.weighted["x"] ** 2, 1.96 * m.weighted["y"] ** 2, m.weighted["z"] ** 2])
+            s = KW * np.array([m.weighted["x"] ** 2, m.weighted["y"] ** 2, m.weighted["z"] ** 2])
             if m.a_v < 1e-6:
                 print(f"a_v^2 shares {lab:>9}: a_v = {m.a_v:.1e} (numerically zero)")
                 continue

@@ -262,7 +262,7 @@ def test_batched_lu_matches_lapack():
     lu = core._implicit_inverse(dC, core._work(st, R))
     assert isinstance(lu, C.BatchLU)
     r = rng.normal(size=(R, core.nb))
-    W = np.linalg.inv(np.eye(core.nb) - core.sub_list[0].G[None] * dC[:, None, :])
+    W = np.linalg.inv(np.eye(core.nb) - core.sub.G[None] * dC[:, None, :])
     ref = np.einsum("rij,rj->ri", W, r)
     assert np.max(np.abs(C._solve(lu, r) - ref)) < 1e-13 * np.max(np.abs(ref))
     np.testing.assert_allclose(lu.inverse_rows([3, 7]), W[[3, 7]], rtol=0, atol=1e-13 * np.abs(W).max())
@@ -309,7 +309,7 @@ def test_damper_kernel_matches_lapack(axle, dt):
     core = C.RideCore(C.RideConfig(axle=axle, dt=dt), kernel=True)
     g, nb, ns = core.n_sub, core.nb, core.ns
     fz = core.fused
-    Ht, Hl, Ft, Fl, CL = fz["kern"]
+    Ht, Hl, Ft, Fl, CL = fz.kern
     f0 = ns + g * nb
     rng = np.random.default_rng(1)
     for R in (2, 5, 70):
@@ -317,7 +317,7 @@ def test_damper_kernel_matches_lapack(axle, dt):
         dC[0] = 0.0
         dC[-1] = np.repeat(core.ct_max - core.ct_min, 2)
         cb = dC + core.ct_min_bars
-        Y = rng.normal(size=(R, fz["A"].shape[1]))
+        Y = rng.normal(size=(R, fz.A.shape[1]))
         Y[:, f0:f0 + 4 * g] = rng.uniform(-0.3, 1.0, (R, 4 * g)) * 1e4  # some tires pull: lift-off
         Y[:R // 2, f0:f0 + 4 * g] = np.abs(Y[:R // 2, f0:f0 + 4 * g])  # ... and some rows without
         Y[R // 2:, f0 + 1] = -500.0  # (at least one tire per remaining row)

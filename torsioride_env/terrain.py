@@ -119,28 +119,10 @@ import numpy as np
 import scipy.fft
 
 __all__ = [
-    "FL",
-    "FR",
-    "RL",
-    "RR",
-    "WHEELS",
-    "SPEED_MIN_MS",
-    "SPEED_MAX_MS",
-    "DEFAULT_COHERENCE_CUTOFF_N",
-    "TerrainSpec",
-    "TerrainRecord",
-    "TerrainStream",
-    "BAND_N",
-    "kmh_to_ms",
-    "ms_to_kmh",
-    "enveloping_response",
-    "coherency",
-    "spatial_psd",
-    "temporal_psd",
-    "temporal_coherency",
-    "input_csd",
-    "input_velocity_csd",
-    "synthesize",
+    "FL", "FR", "RL", "RR", "WHEELS", "SPEED_MIN_MS", "SPEED_MAX_MS", "DEFAULT_COHERENCE_CUTOFF_N",
+    "TerrainSpec", "TerrainRecord", "TerrainStream", "BAND_N", "kmh_to_ms", "ms_to_kmh",
+    "enveloping_response", "coherency", "spatial_psd", "temporal_psd", "temporal_coherency",
+    "input_csd", "input_velocity_csd", "synthesize",
 ]
 
 FL, FR, RL, RR = 0, 1, 2, 3
@@ -457,6 +439,20 @@ def _synthesis_plan(spec: TerrainSpec, v: float, n_rec: int, dt: float, tau: flo
     return (slice(k_lo, k_hi + 1), *out)
 
 
+def _check_synthesis_args(spec, speed, duration, dt, wheelbase, rng):
+    if not isinstance(spec, TerrainSpec):
+        raise ValueError(f"spec must be a TerrainSpec, got {type(spec).__name__}")
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError("rng must be a numpy.random.Generator")
+    v = _check_speed(speed)
+    wb = _check_wheelbase(wheelbase)
+    duration = _finite_positive("duration", duration)
+    dt = _finite_positive("dt", dt)
+    if dt > duration:
+        raise ValueError(f"dt ({dt!r}) must not exceed duration ({duration!r})")
+    return v, wb, duration, dt
+
+
 def synthesize(
     spec: TerrainSpec,
     speed: float,
@@ -485,16 +481,7 @@ def synthesize(
     See the module docstring for the method (periodic FFT synthesis,
     exact phase-factor delay, spectral derivative, mean removal).
     """
-    if not isinstance(spec, TerrainSpec):
-        raise ValueError(f"spec must be a TerrainSpec, got {type(spec).__name__}")
-    if not isinstance(rng, np.random.Generator):
-        raise ValueError("rng must be a numpy.random.Generator")
-    v = _check_speed(speed)
-    wb = _check_wheelbase(wheelbase)
-    duration = _finite_positive("duration", duration)
-    dt = _finite_positive("dt", dt)
-    if dt > duration:
-        raise ValueError(f"dt ({dt!r}) must not exceed duration ({duration!r})")
+    v, wb, duration, dt = _check_synthesis_args(spec, speed, duration, dt, wheelbase, rng)
     n_out = int(round(duration / dt)) + 1
     tau = wb / v
     n_rec = _record_length(n_out, tau, dt, v, spec.n_min)

@@ -43,7 +43,10 @@ from ..params import load_params
 from ..simulate import DiscreteRide, quasi_static_state
 from ..spectral import EXPOSURE_HOURS
 from .config import AXLES, DEFAULT_CT_RANGE, N_SUB_MAX, OBS_MODES, RideConfig  # noqa: F401 (re-exported)
+from .fused import PREROLL_BLOCK, FusedSteps, _Sub
 from .linalg import BatchLU, dgemm_capsule, inv as _inv, solve as _solve
+from .task import (OBS_CLIP, SCALE_ACC, SCALE_ANG, SCALE_BAR_ROT, SCALE_POS, SCALE_RATE,  # noqa: F401 (re-exported)
+                   SCALE_ROT_ACC, SCALE_VEL, RideTask, _da)
 
 try:  # the optional compiled damper kernel (setup.py; C source: _damper.c)
     from . import _damper
@@ -60,42 +63,12 @@ HAVE_KERNEL = _damper is not None
 
 #: batches from this many rows factor the implicit damper matrices by an LU vectorised over the batch
 GJ_MIN_ROWS = 64
-#: control steps per product of the passive pre-roll
-PREROLL_BLOCK = 10
-OBS_CLIP = 10.0  # every scaled observation entry lies in [-OBS_CLIP, OBS_CLIP]
 #: terrain buffer per vehicle, s: a record (pre-roll + episode) up to this long is synthesised in
 #: one piece at reset; longer or unbounded episodes stream blocks of this length
 #: (terrain.TerrainStream), so the memory per vehicle does not grow with the episode length
 TERRAIN_BLOCK_S = 40.0
 #: cross-fade between consecutive terrain blocks, s (terrain.TerrainStream)
 TERRAIN_CROSSFADE_S = 30.0
-
-# fixed observation scales (SI unit per 1.0 of observation)
-SCALE_ACC = 5.0  # m/s^2 (seat accelerometer and ISO filter outputs)
-SCALE_ROT_ACC = 5.0  # rad/s^2 (ISO filter outputs of roll and pitch)
-SCALE_RATE = 0.5  # rad/s (gyro, bar rates, angular velocities)
-SCALE_BAR_ROT = 0.05  # rad (torsion bar relative rotation)
-SCALE_POS = 0.05  # m (translations in "state" mode)
-SCALE_ANG = 0.05  # rad (rotations in "state" mode)
-SCALE_VEL = 0.5  # m/s (translational velocities in "state" mode)
-_ROT_COORDS = {"phi", "theta"}
-
-
-def _is_rot(coord: str) -> bool:
-    return coord.split("_")[0] in _ROT_COORDS
-
-
-@dataclass(eq=False)
-class _Sub:
-    """Matrices of one internal step length (shared by every vehicle)."""
-
-    h: float
-    M: np.ndarray  # (ns + 16, ns + 4 + nb): [x, w_held, w_now] -> [y, F_dyn, bar rates]
-    G: np.ndarray  # (nb, nb) bar-rate response to bar torque
-    GtT: np.ndarray  # (nb, ns)
-    GlT: np.ndarray  # (4, ns)
-    GlrT: np.ndarray  # (4, nb)
-
 
 @dataclass(eq=False)
 class BatchState:
@@ -130,7 +103,7 @@ class BatchState:
         return d
 
 
-class RideCore:
+class RideCore(FusedSteps, RideTask):
     """Shared matrices and the batched step of one configuration.
 
     ``kernel``: do the per-vehicle implicit damper solve with the compiled kernel
@@ -143,69 +116,68 @@ class RideCore:
         self.kernel = HAVE_KERNEL if kernel is None else bool(kernel)
         p = load_params(cfg.load)
         self.params = p
-        self.model = m = assemble(p, cfg.axle)
+        self.model = assemble(p, cfg.axle)
+        rough = cfg.roughness
+        self.spec = rough if isinstance(rough, terrain.TerrainSpec) else terrain.TerrainSpec.of(p, rough)
+        self.speed = terrain.kmh_to_ms(cfg.speed_kmh)
+        self._build_damping()
+        self._build_step()
+        # output matrix at a control instant: [x, w_held, tau (nb), f_lift (4)] -> outputs
+        self._build_outputs()
+        self._build_fused()
+        self._build_preroll()
+        self._build_constants()
+        self._build_terrain_layout()
+
+    def _build_damping(self):
+        """Commanded links and bars, nominal damping and its range, the matrices' damping."""
+        m = self.model
         self.links = tuple(m.suspended_links)
         self.nl = len(self.links)
         self.bars = np.array([2 * i + s for i in self.links for s in (0, 1)])  # bar indices, link-major
         self.nb = len(self.bars)
         self.ct_nom = m.ct_bar[self.bars[::2]].copy()  # nominal Ct per link
-        lo, hi = cfg.ct_range
+        lo, hi = self.cfg.ct_range
         self.ct_min = lo * self.ct_nom
         self.ct_max = hi * self.ct_nom
         ct_base = m.ct_bar.copy()
         ct_base[self.bars] = np.repeat(self.ct_min, 2)
         self.ct_base = ct_base
-        # terrain
-        rough = cfg.roughness
-        self.spec = rough if isinstance(rough, terrain.TerrainSpec) else terrain.TerrainSpec.of(p, rough)
-        self.speed = terrain.kmh_to_ms(cfg.speed_kmh)
-        # internal step schedule of one control period (in units of dt, starting offsets)
-        n_sub = cfg.steps_per_control
-        fr = [1.0] * n_sub  # internal steps of a control period, in units of dt
-        self.n_sub = n_sub
-        self.sched = fr
-        starts = np.concatenate([[0.0], np.cumsum(fr)[:-1]])
-        S = len(fr)
-        Lh = np.zeros((S, n_sub + 1))
-        Ln = np.zeros((S, n_sub + 1))
-        for j, (t0, f) in enumerate(zip(starts, fr)):
-            for t, L, wt in ((t0, Ln, 1.0), (t0, Lh, 0.5), (t0 + f, Lh, 0.5)):
-                i = min(int(math.floor(t + 1e-12)), n_sub - 1)
-                c = t - i
-                L[j, i] += wt * (1 - c)
-                L[j, i + 1] += wt * c
-        self.L = np.vstack([Lh, Ln])  # (2S, n_sub + 1)
-        self.S = S
-        self.hfrac = np.array(fr) / n_sub  # fraction of the control period
-        ds = {f: DiscreteRide.build(m, f * cfg.dt, ct_base) for f in sorted(set(fr))}
-        self.d = ds[1.0]
-        d = self.d
+        self.ct_min_bars = np.repeat(self.ct_min, 2)
+        self.eye_nb = np.eye(self.nb)
+
+    def _build_step(self):
+        """The internal step (dt, n_sub per control period): its matrices and the hold rule."""
+        cfg = self.cfg
+        n_sub = self.n_sub = cfg.steps_per_control
+        # held input of internal step j = mean of samples j and j + 1; start-of-step input = sample j
+        Lh = 0.5 * (np.eye(n_sub, n_sub + 1) + np.eye(n_sub, n_sub + 1, k=1))
+        self.L = np.vstack([Lh, np.eye(n_sub, n_sub + 1)])  # (2 n_sub, n_sub + 1)
+        d = self.d = DiscreteRide.build(self.model, cfg.dt, self.ct_base)
         ns = self.ns = d.ns
+        h = cfg.dt
         bro = d.bar_rot[self.bars]  # (nb, ns)
-        self.subs = {}
-        for f, dd in ds.items():
-            h = f * cfg.dt
-            M = np.zeros((ns + 16, ns + 4 + self.nb))
-            M[:ns, :ns] = dd.Phi.T
-            M[ns:ns + 8, :ns] = dd.Gw.T
-            M[:ns, ns:ns + 4] = d.tire_force_x.T
-            M[ns + 8:, ns:ns + 4] = d.tire_force_w.T
-            M[:ns, ns + 4:] = ((bro @ dd.Phi - bro) / h).T  # mean bar rate over the step (no tau)
-            M[ns:ns + 8, ns + 4:] = (bro @ dd.Gw / h).T
-            Gt = dd.Gt[:, self.bars]
-            self.subs[f] = _Sub(h, np.ascontiguousarray(M), bro @ Gt / h, np.ascontiguousarray(Gt.T),
-                                np.ascontiguousarray(dd.Gl.T), np.ascontiguousarray((bro @ dd.Gl / h).T))
-        self.sub_list = [self.subs[f] for f in fr]
+        M = np.zeros((ns + 16, ns + 4 + self.nb))
+        M[:ns, :ns] = d.Phi.T
+        M[ns:ns + 8, :ns] = d.Gw.T
+        M[:ns, ns:ns + 4] = d.tire_force_x.T
+        M[ns + 8:, ns:ns + 4] = d.tire_force_w.T
+        M[:ns, ns + 4:] = ((bro @ d.Phi - bro) / h).T  # mean bar rate over the step (no tau)
+        M[ns:ns + 8, ns + 4:] = (bro @ d.Gw / h).T
+        Gt = d.Gt[:, self.bars]
+        self.sub = _Sub(h, np.ascontiguousarray(M), bro @ Gt / h, np.ascontiguousarray(Gt.T),
+                        np.ascontiguousarray(d.Gl.T), np.ascontiguousarray((bro @ d.Gl / h).T))
+        self.G_neg = -self.sub.G
         self.F0 = d.F0.copy()
-        # the terrain inputs of a control step are its n_sub + 1 samples (8 channels each, sample-major);
-        # the held and start-of-step inputs of the internal steps are L @ samples, folded into the
-        # matrices (_fold)
+        # the terrain inputs of a control step are its n_sub + 1 samples (8 channels each,
+        # sample-major); the held and start-of-step inputs of the internal steps are L @ samples,
+        # folded into the matrices (_fold)
         self.nu = 8 * (n_sub + 1)
         self.zc_x = self.nu + 1  # first column of the state in the work array Z (see _work)
-        # output matrix at a control instant: [x, w_held, tau (nb), f_lift (4)] -> outputs
-        self._build_outputs()
-        self._build_fused()
-        self._build_preroll()
+
+    def _build_constants(self):
+        """Actuator lag, the affine action map and the kernel's constant vectors."""
+        cfg = self.cfg
         lag = cfg.actuator_lag
         Tc = cfg.control_period
         self.lag_end = math.exp(-Tc / lag) if lag > 0 else 0.0  # weight of the previous value at the end
@@ -215,22 +187,23 @@ class RideCore:
         self.a_slope = 0.5 * (self.ct_max - self.ct_min)
         self.unit_slope = 2.0 / (self.ct_max - self.ct_min)
         self.w_comfort = -np.array(iso2631.COMFORT_WEIGHTS) / cfg.a_ref ** 2  # (1.4^2, 1.4^2, 1) / a_ref^2
-        # terrain: the whole record in one piece when it fits in a block, else a stream of blocks
-        total = None if cfg.episode_steps is None else cfg.preroll_steps + cfg.episode_steps
-        block = max(int(round(TERRAIN_BLOCK_S / cfg.control_period)), 1)
-        self.one_piece = total is not None and total <= block
-        self.n_control = total if self.one_piece else block  # control steps of a terrain block
-        self.n_record = self.n_control * n_sub + 1
-        self.n_crossfade = max(1, min(int(round(TERRAIN_CROSSFADE_S / cfg.dt)), self.n_record // 2))
-        self.ct_min_bars = np.repeat(self.ct_min, 2)
-        self.eye_nb = np.eye(self.nb)
         self.a8_factor = float(iso2631.a8(1.0, EXPOSURE_HOURS))
         self.inv_nl = 1.0 / self.nl
-        self.G_neg = -self.sub_list[0].G
         self.act_K = np.concatenate([self.a_passive, self.a_slope, self.ct_nom, self.ct_min,
                                      [self.lag_mean, self.lag_end]])
         self.post_K = np.concatenate([self.inv_scale, self.ct_min, self.unit_slope, self.w_comfort,
                                       [self.inv_nl, self.a8_factor, OBS_CLIP]])
+
+    def _build_terrain_layout(self):
+        """The terrain block of a vehicle: the whole record in one piece when it fits in
+        TERRAIN_BLOCK_S, else a stream of blocks of that length."""
+        cfg = self.cfg
+        total = None if cfg.episode_steps is None else cfg.preroll_steps + cfg.episode_steps
+        block = max(int(round(TERRAIN_BLOCK_S / cfg.control_period)), 1)
+        self.one_piece = total is not None and total <= block
+        self.n_control = total if self.one_piece else block  # control steps of a terrain block
+        self.n_record = self.n_control * self.n_sub + 1
+        self.n_crossfade = max(1, min(int(round(TERRAIN_CROSSFADE_S / cfg.dt)), self.n_record // 2))
 
     # a core is immutable once built: copies share it, pickles rebuild it from its configuration
     def __deepcopy__(self, memo):
@@ -240,223 +213,7 @@ class RideCore:
         return (RideCore, (self.cfg, self.kernel))
 
     # ------------------------------------------------------------------ fused control step
-    def _build_fused(self):
-        """Matrices that advance a whole control period (n_sub internal steps) in one product.
-
-        The internal-step recursion is linear in (x0, inputs) apart from the damper torques tau_j
-        and the tire lift-off forces fl_j of the steps, which enter through the shared matrices
-        U (= Gt of the suspended bars) and Gl:
-
-            x_j = Phi^j x0 + sum_{i<j} Phi^(j-1-i) (Gw w_i + U tau_i + Gl fl_i)
-
-        so every quantity the step needs (end state, outputs, the implicit damper right-hand
-        sides r_j, the tire forces at the start of each internal step) is a "base" part, one
-        product of [terrain samples, 1, x0] with a fixed matrix, plus small corrections in the
-        tau_i (nb-dimensional) and fl_i (4).  This is the same arithmetic as the step-by-step loop
-        (:meth:`_advance_steps`; the numpy path redoes vehicles with lift-off with it, the
-        compiled kernel applies fl_i in the fused step) up to rounding."""
-        n_sub, ns, nb = self.n_sub, self.ns, self.nb
-        sb = self.sub_list[0]
-        if any(x is not sb for x in self.sub_list):  # non-uniform schedule: no fused form
-            self.fused = None
-            return
-        d = self.d
-        h = sb.h
-        Phi = sb.M[:ns, :ns].T
-        Gw = sb.M[ns:ns + 8, :ns].T
-        U = sb.GtT.T  # (ns, nb)
-        bro = d.bar_rot[self.bars]
-        Ct, Dt = d.tire_force_x, d.tire_force_w
-        P = [np.eye(ns)]
-        for _ in range(n_sub):
-            P.append(Phi @ P[-1])
-        n_in = ns + 16 * n_sub
-        O = self.O
-        Ox, Ow, Otau = O[:ns], O[ns:ns + 8], O[ns + 8:ns + 8 + nb]
-        # base: columns [x_g (ns) | r_j (n_sub nb) | F_j (n_sub 4) | out (n_out)]
-        n_out = O.shape[1]
-        A = np.zeros((n_in, ns + n_sub * nb + 4 * n_sub + n_out))
-
-        def xj_rows(j):  # (n_in, ns): x_j base as a row-vector map
-            B = np.zeros((n_in, ns))
-            B[:ns] = P[j].T
-            for i in range(j):
-                B[ns + 8 * i:ns + 8 * i + 8] = (P[j - 1 - i] @ Gw).T
-            return B
-
-        Xg = xj_rows(n_sub)
-        A[:, :ns] = Xg
-        c = ns
-        for j in range(n_sub):
-            Xj = xj_rows(j)
-            R = Xj @ ((Phi - np.eye(ns)).T @ bro.T) / h
-            R[ns + 8 * j:ns + 8 * j + 8] += (bro @ Gw).T / h
-            A[:, c + nb * j:c + nb * (j + 1)] = R
-        c += n_sub * nb
-        for j in range(n_sub):
-            Xj = xj_rows(j)
-            F = Xj @ Ct.T
-            F[ns + 8 * n_sub + 8 * j:ns + 8 * n_sub + 8 * j + 8] += Dt.T
-            A[:, c + 4 * j:c + 4 * (j + 1)] = F
-        c += 4 * n_sub
-        OB = Xg @ Ox
-        OB[ns + 8 * (n_sub - 1):ns + 8 * n_sub] += Ow
-        A[:, c:] = OB
-        # corrections: H[j][i] maps tau_i to r_j, CU[j][i] tau_i to F_j (i < j)
-        H = [[((bro @ (Phi - np.eye(ns)) @ P[j - 1 - i] @ U) / h).T for i in range(j)] for j in range(n_sub)]
-        CU = [[(Ct @ P[j - 1 - i] @ U).T for i in range(j)] for j in range(n_sub)]
-        # final: [tau_0 .. tau_{n_sub-1}] -> corrections in the column layout of A (zero on the r_j)
-        C = np.zeros((n_sub * nb, A.shape[1]))
-        f0, o0 = ns + n_sub * nb, ns + n_sub * nb + 4 * n_sub
-        for i in range(n_sub):
-            Xc = (P[n_sub - 1 - i] @ U).T  # (nb, ns)
-            C[nb * i:nb * (i + 1), :ns] = Xc
-            C[nb * i:nb * (i + 1), o0:] = Xc @ Ox
-            for j in range(i + 1, n_sub):
-                C[nb * i:nb * (i + 1), f0 + 4 * j:f0 + 4 * (j + 1)] = CU[j][i]
-        C[nb * (n_sub - 1):, o0:] += Otau
-        # Hc[j]: [tau_0 .. tau_{j-1}] -> r_j correction (one product per internal step)
-        Hc = [None] + [np.ascontiguousarray(np.vstack(H[j])) for j in range(1, n_sub)]
-        # a last input row for a constant 1 (a column of the work array that is never overwritten):
-        # the static tire loads, so that the F_j columns are the total vertical tire forces
-        bias = np.zeros((1, A.shape[1]))
-        bias[0, ns + n_sub * nb:ns + n_sub * nb + 4 * n_sub] = np.tile(self.F0, n_sub)
-        A = np.vstack([A, bias])
-        # rows in the order of the work array Z = [terrain samples | 1 | x (ns)] (see _work)
-        A = np.vstack([self._fold(A[ns:n_in]), A[n_in:], A[:ns]])
-        # The ISO filter states (the last nf of x) feed only the filter states and the filter
-        # outputs: with the kernel the product is a dense one over the other rows plus, per run
-        # of contiguous columns the filter states feed (their own columns and the filter outputs),
-        # a small dense product accumulated into those columns (_damper.gemm_acc).  This skips
-        # the ~60 % of the filter rows' products that are structurally zero.
-        nd = self.nu + 1 + 2 * self.model.n
-        Af = A[nd:]
-        assert not Af[:, :2 * self.model.n].any()  # the filters never feed the vehicle
-        cols = np.nonzero(Af.any(axis=0))[0]
-        runs = np.split(cols, np.nonzero(np.diff(cols) > 1)[0] + 1) if len(cols) else []
-        filt = [(int(r[0]), int(r[-1]) + 1, np.ascontiguousarray(Af[:, r[0]:r[-1] + 1])) for r in runs]
-        # the compiled kernel also applies the tire lift-off inside the fused step: the lift-off
-        # force fl_i (4, at the start of internal step i, eq. 19) enters like the damper torques,
-        # through Gl: HL[j][i] maps fl_i to r_j (i <= j: the same step's force acts over the step),
-        # CL[j][i] fl_i to F_j (i < j), CLx fl_i to x_g and the outputs (the last one's f_lift input)
-        Gl = sb.GlT.T  # (ns, 4)
-        HL = [[((bro @ (Phi - np.eye(ns)) @ P[j - 1 - i] @ Gl) / h).T for i in range(j)] + [(bro @ Gl / h).T]
-              for j in range(n_sub)]
-        CL = [[(Ct @ P[j - 1 - i] @ Gl).T for i in range(j)] for j in range(n_sub)]
-        CLx = np.zeros((4 * n_sub, A.shape[1]))
-        for i in range(n_sub):
-            Xl = (P[n_sub - 1 - i] @ Gl).T  # (4, ns)
-            CLx[4 * i:4 * (i + 1), :ns] = Xl
-            CLx[4 * i:4 * (i + 1), o0:] = Xl @ Ox
-        CLx[4 * (n_sub - 1):, o0:] += O[ns + 8 + nb:]  # f_lift input of the outputs
-        stack = lambda blocks, w: np.ascontiguousarray(np.vstack(blocks) if blocks else np.zeros((0, w)))  # noqa: E731
-        # zero columns up to a multiple of 8: BLAS runs ~12 % faster on 128 than on 127 columns
-        # (measured, N = 1024); the padding columns of the work array stay 0 and are never read
-        pad = lambda M: np.pad(M, ((0, 0), (0, -M.shape[1] % 8)))  # noqa: E731
-        A, C, CLx = pad(A), pad(C), pad(CLx)
-        self.fused = dict(A=np.ascontiguousarray(A), Ad=np.ascontiguousarray(A[:nd]), n_dense=nd,
-                          filt=filt,
-                          Hc=Hc, C=np.ascontiguousarray(C), n_in=n_in, n_out=n_out,
-                          kern=(stack([m for j in range(1, n_sub) for m in H[j]], nb),
-                                stack([m for j in range(n_sub) for m in HL[j]], nb),
-                                stack([m for j in range(1, n_sub) for m in CU[j]], 4),
-                                stack([m for j in range(1, n_sub) for m in CL[j]], 4), np.ascontiguousarray(CLx)))
-
     # ------------------------------------------------------------------ outputs
-    def _build_outputs(self):
-        m, d, ns = self.model, self.d, self.ns
-        c = d.cont
-        n = m.n
-        rows_x, rows_u, names = [], [], []  # output = x @ Ox + [w, tau_all8, fl] @ Ou
-        # raw seat accelerations (5) first
-        Ca, Da = c.Ca, c.Da  # Da columns: w (8), tau (8), f_lift (4)
-        for k, a in enumerate(SEAT_OUTPUTS):
-            rows_x.append(Ca[k]); rows_u.append(Da[k]); names.append(f"acc_{a}")
-        z = np.zeros(20)
-        Tm = m.T
-        for k, cname in enumerate(COORDS):  # q_full, qd_full
-            r = np.zeros(ns); r[:n] = Tm[k]
-            rows_x.append(r); rows_u.append(z); names.append(f"q_{cname}")
-        for k, cname in enumerate(COORDS):
-            r = np.zeros(ns); r[n:2 * n] = Tm[k]
-            rows_x.append(r); rows_u.append(z); names.append(f"qd_{cname}")
-        fo = d.filter_out
-        for k in range(10):
-            rows_x.append(fo[k]); rows_u.append(z)
-            names.append(("iso_w_" if k < 5 else "iso_u_") + SEAT_OUTPUTS[k % 5])
-        for b in self.bars:
-            rows_x.append(d.bar_rot[b]); rows_u.append(z); names.append(f"rot_bar{b}")
-        for b in self.bars:
-            rows_x.append(d.bar_rate[b]); rows_u.append(z); names.append(f"rate_bar{b}")
-        # keep only what the step needs (every output column costs a column of the fused product):
-        # seat accelerations, the ISO filter outputs, the chassis-side bar rotation and rate of each
-        # link, the gyro rates, and in "state" mode all of q, qd (the renderer reads the state: coords)
-        keep = set([f"acc_{a}" for a in SEAT_OUTPUTS]
-                   + ["qd_phi_s", "qd_theta_s"] + [nm for nm in names if nm.startswith("iso_")]
-                   + [f"rot_bar{b}" for b in self.bars[::2]] + [f"rate_bar{b}" for b in self.bars[::2]])
-        if self.cfg.obs_mode == "state":
-            keep |= {nm for nm in names if nm.startswith(("q_", "qd_"))}
-        # column order: the observation's sources first (in observation order), then the ISO
-        # signals, then the rest, so that a single vehicle's result reads contiguous runs
-        rotc = [f"rot_bar{b}" for b in self.bars[::2]]
-        ratec = [f"rate_bar{b}" for b in self.bars[::2]]
-        iso = [f"iso_w_{a}" for a in SEAT_OUTPUTS] + [f"iso_u_{a}" for a in SEAT_OUTPUTS]
-        if self.cfg.obs_mode == "sensors":
-            first = ["acc_x", "acc_y", "acc_z", "qd_phi_s", "qd_theta_s"] + rotc + ratec + iso
-        else:
-            first = [f"q_{c}" for c in COORDS] + [f"qd_{c}" for c in COORDS] + iso
-        order = first + [nm for nm in names if nm in keep and nm not in first]
-        pos = {nm: i for i, nm in enumerate(names)}
-        sel = [pos[nm] for nm in order]
-        names = order
-        Ox = np.array(rows_x).T[:, sel]  # (ns, n_out)
-        Ou = np.array(rows_u).T[:, sel]  # (20, n_out)
-        # input vector at the instant: [w (8), tau of the suspended bars (nb), f_lift (4)]
-        Ou_red = np.vstack([Ou[:8], Ou[8:16][self.bars], Ou[16:20]])
-        self.O = np.ascontiguousarray(np.vstack([Ox, Ou_red]))  # (ns + 8 + nb + 4, n_out)
-        self.out_index = {nm: i for i, nm in enumerate(names)}
-        oi = self.out_index
-        self.i_acc = [oi[f"acc_{a}"] for a in SEAT_OUTPUTS]
-        self.i_wu = [oi[f"iso_w_{a}"] for a in SEAT_OUTPUTS] + [oi[f"iso_u_{a}"] for a in SEAT_OUTPUTS]
-        self.i_rotc = [oi[f"rot_bar{b}"] for b in self.bars[::2]]  # chassis-side bar of each link
-        self.i_ratec = [oi[f"rate_bar{b}"] for b in self.bars[::2]]
-        # observation layout
-        L = [i + 1 for i in self.links]
-        if self.cfg.obs_mode == "sensors":
-            names = (["acc_x", "acc_y", "acc_z", "gyro_roll_rate", "gyro_pitch_rate"]
-                     + [f"bar_rot_link{i}" for i in L] + [f"bar_rate_link{i}" for i in L])
-            src = (self.i_acc[:3] + [oi["qd_phi_s"], oi["qd_theta_s"]] + self.i_rotc + self.i_ratec)
-            scale = [SCALE_ACC] * 3 + [SCALE_RATE] * 2 + [SCALE_BAR_ROT] * self.nl + [SCALE_RATE] * self.nl
-        else:
-            names, src, scale = [], [], []
-            for cname in COORDS:
-                names.append(f"q_{cname}"); src.append(oi[f"q_{cname}"])
-                scale.append(SCALE_ANG if _is_rot(cname) else SCALE_POS)
-            for cname in COORDS:
-                names.append(f"qd_{cname}"); src.append(oi[f"qd_{cname}"])
-                scale.append(SCALE_RATE if _is_rot(cname) else SCALE_VEL)
-            for k in range(10):
-                a = SEAT_OUTPUTS[k % 5]
-                names.append(("iso_w_" if k < 5 else "iso_u_") + a); src.append(self.i_wu[k])
-                scale.append(SCALE_ROT_ACC if a in ("roll", "pitch") else SCALE_ACC)
-        names += [f"damping_link{i}" for i in L]
-        self.obs_names = names
-        self.obs_src = np.array(src, dtype=int)
-        self.n_meas = len(src)
-        self.obs_scale = np.array(scale + [np.nan] * self.nl)  # damping entries: see ct_from_obs
-        self.inv_scale = 1.0 / np.array(scale)
-        assert self.obs_src.tolist() == list(range(self.n_meas))  # sources first (post relies on it)
-        self.i_iso0 = self.i_wu[0]
-        assert self.i_wu == list(range(self.i_iso0, self.i_iso0 + 10))
-        assert self.i_rotc == list(range(self.i_rotc[0], self.i_rotc[0] + self.nl))  # (post reads a run)
-        self.n_obs = len(names)
-
-    def coords(self, x: np.ndarray) -> dict:
-        """Generalised coordinates (model.COORDS, m and rad) of one state vector x (ns,)."""
-        n = self.model.n
-        q = self.model.T @ x[:n]
-        return dict(zip(COORDS, q.tolist()))
-
     # ------------------------------------------------------------------ batch construction
     def new_state(self, rows: int) -> BatchState:
         R = max(rows, 2)
@@ -560,64 +317,6 @@ class RideCore:
         self.scatter(st, sub, rows)
         return out[:len(rows)]
 
-    def _build_preroll(self):
-        """Matrices that advance the passive vehicle (nominal Ct on every bar, exact ZOH) over B
-        control steps in one product: [x0, U_k .. U_k+B-1] -> [x_B | tire forces F_i at the start
-        of each internal step].  The pre-roll only has to reach a stationary state, so it may use
-        this integrator (exact for the passive linear model) instead of the damper scheme."""
-        self.pre = None
-        if self.fused is None or self.cfg.preroll_steps < 2:
-            return
-        n_sub, S, ns = self.n_sub, self.S, self.ns
-        dn = DiscreteRide.build(self.model, self.cfg.dt, self.model.ct_bar)
-        Phi, Gw, Ct, Dt = dn.Phi, dn.Gw, dn.tire_force_x, dn.tire_force_w
-        mats = {}
-        for B in sorted({1, PREROLL_BLOCK}):
-            n_int = n_sub * B
-            P = [np.eye(ns)]
-            for _ in range(n_int):
-                P.append(Phi @ P[-1])
-            A = np.zeros((ns + 16 * S * B, ns + 4 * n_int))
-            A[:ns, :ns] = P[n_int].T
-            for i in range(n_int):
-                k, j = divmod(i, n_sub)
-                rh = ns + 16 * S * k + 8 * j  # held input of internal step i
-                rn = ns + 16 * S * k + 8 * (S + j)  # start-of-step input of internal step i
-                A[rh:rh + 8, :ns] = (P[n_int - 1 - i] @ Gw).T
-                c = ns + 4 * i
-                A[:ns, c:c + 4] = (Ct @ P[i]).T
-                A[rn:rn + 8, c:c + 4] = Dt.T
-                for m in range(i + 1, n_int):
-                    A[rh:rh + 8, ns + 4 * m:ns + 4 * m + 4] = (Ct @ P[m - 1 - i] @ Gw).T
-            mats[B] = np.ascontiguousarray(np.vstack([A[:ns]] + [self._fold(A[ns + 16 * S * k:ns + 16 * S * (k + 1)])
-                                                                 for k in range(B)]))
-        self.pre = mats
-        self.negF0_pre = {B: -np.tile(self.F0, n_sub * B) for B in mats}
-
-    def _fast_preroll(self, sub: BatchState, n: int) -> np.ndarray:
-        """Advance sub by n passive control steps (linear model); True for rows where a tire would
-        have lifted off (their state is then not valid)."""
-        R = sub.x.shape[0]
-        ns, S = self.ns, self.S
-        assert (sub.k == sub.k[0]).all()  # (a fresh batch: every row at the same step)
-        k0 = int(sub.k[0])
-        x = sub.x
-        lift = np.zeros(R, dtype=bool)
-        k = 0
-        while k < n:
-            B = PREROLL_BLOCK if n - k >= PREROLL_BLOCK else 1
-            A = self.pre[B]
-            Z = np.empty((R, A.shape[0]))
-            Z[:, :ns] = x
-            Z[:, ns:] = sub.U[k0 + k:k0 + k + B][:, sub.wrow].transpose(1, 0, 2).reshape(R, -1)
-            Y = Z @ A
-            x = Y[:, :ns]
-            lift |= (Y[:, ns:] < self.negF0_pre[B]).any(axis=1)
-            k += B
-        sub.x = np.ascontiguousarray(x)
-        sub.k += n
-        return lift
-
     # ------------------------------------------------------------------ step
     def advance(self, st: BatchState, action: np.ndarray, check: bool = True):
         """One control step of every row of ``st``; returns (outputs (R, n_out), step arrays).
@@ -712,8 +411,6 @@ class RideCore:
         """The internal steps of one control period for the rows of Z = [inputs, 1, x] (pure; the
         fused path writes its results into work array ``nxt``)."""
         x0 = Z[:, self.zc_x:]
-        if self.fused is None:
-            return self._advance_steps(x0, self._held(Z[:, :self.nu]), dC, self._implicit_inverse(dC, wk))
         # (I - G dC)^-1 per vehicle: this control step's damper solve (in the kernel: per row, in C)
         Winv = None if self.kernel else self._implicit_inverse(dC, wk)
         x, out, power, lift = self._advance_fused(Z, dC, c_bars, Winv, wk, nxt)
@@ -731,18 +428,6 @@ class RideCore:
             x[rows], out[rows], power[rows], lift[rows] = xs[:n], outs[:n], ps[:n], ls[:n]
         return x, out, power, lift
 
-    def _fold(self, A_in: np.ndarray) -> np.ndarray:
-        """Rows of a matrix acting on the held and start-of-step inputs of the internal steps of one
-        control step ((2S 8, ncol), input-major) -> rows acting on its n_sub + 1 terrain samples
-        ((n_sub + 1) 8, ncol): the inputs are L @ samples per channel."""
-        A3 = A_in.reshape(2 * self.S, 8, -1)
-        return np.einsum("ms,mcn->scn", self.L, A3).reshape(8 * (self.n_sub + 1), -1)
-
-    def _held(self, samples: np.ndarray) -> np.ndarray:
-        """(R, 8 (n_sub + 1)) terrain samples of a control step -> (R, 2S, 8) held and start-of-step
-        inputs of its internal steps (the step-by-step path)."""
-        return np.matmul(self.L, samples.reshape(-1, self.n_sub + 1, 8))
-
     def _work(self, st: BatchState, key: int) -> dict:
         """Work arrays of a batch of ``key`` rows (-1: a single vehicle's two rows), kept with the
         batch state (a 1 MB temporary per step costs more in page faults than its arithmetic)."""
@@ -750,7 +435,7 @@ class RideCore:
         R = 2 if key == -1 else key
         if wk is None:
             fz = self.fused
-            ncol = fz["A"].shape[1] if fz is not None else 1
+            ncol = fz.A.shape[1]
             nb = self.nb
             no_lift = np.zeros(R, dtype=bool)
             no_lift.flags.writeable = False
@@ -807,24 +492,24 @@ class RideCore:
         Y = wk["Y"][nxt]  # (into the other work array: see advance)
         # [x_g (ns) | r_j (n_sub nb) | F_j (4 n_sub) | out (n_out)]: the tau-free parts
         if self.kernel and _DGEMM is not None:  # a dense product over the inputs and the vehicle states,
-            nd = fz["n_dense"]  # the filters' column blocks
-            np.matmul(Z[:, :nd], fz["Ad"], out=Y)
+            nd = fz.n_dense  # the filters' column blocks
+            np.matmul(Z[:, :nd], fz.Ad, out=Y)
             Zf = Z[:, nd:]
-            for c0, c1, Af in fz["filt"]:
+            for c0, c1, Af in fz.filt:
                 _damper.gemm_acc(_DGEMM, Zf, Af, Y[:, c0:c1])
         else:
-            np.matmul(Z, fz["A"], out=Y)
+            np.matmul(Z, fz.A, out=Y)
         taus = wk["taus"]
         f0 = ns + n_sub * nb
         o0 = f0 + 4 * n_sub
         lift = None
         if Winv is None:  # compiled kernel: torques, lift-off, mean dissipated power of every row
             power, lf = wk["power"], wk["lf"]
-            if _damper.solve(Y, ns, f0, *fz["kern"], self.G_neg, dC, c_bars, taus, wk["fls"], power, lf, n_sub):
+            if _damper.solve(Y, ns, f0, *fz.kern, self.G_neg, dC, c_bars, taus, wk["fls"], power, lf, n_sub):
                 lift = lf > 0.0
             power = power.copy()
         else:
-            Hc = fz["Hc"]
+            Hc = fz.Hc
             ss = None
             for j in range(n_sub):
                 r = Y[:, ns + nb * j:ns + nb * (j + 1)]
@@ -845,48 +530,13 @@ class RideCore:
             power *= 1.0 / n_sub
         # the damper torques' share (C is zero on the r_j columns, already used)
         if R >= GJ_MIN_ROWS and self.kernel and _DGEMM is not None:  # into Y by BLAS dgemm (beta = 1), in place
-            _damper.gemm_acc(_DGEMM, taus, fz["C"], Y)
+            _damper.gemm_acc(_DGEMM, taus, fz.C, Y)
         else:
-            Y += taus @ fz["C"]
+            Y += taus @ fz.C
         if Winv is not None:  # numpy: rows with lift-off are redone step by step (_physics)
             Fv = Y[:, f0:o0]  # total vertical tire forces at the start of each internal step
             lift = (Fv < 0.0).any(axis=1) if Fv.min() < 0.0 else None
-        return wk["xv"][nxt], Y[:, o0:o0 + fz["n_out"]], power, lift  # (x_g: the view advance expects)
-
-    def _advance_steps(self, x, WW, dC, Winv):
-        R = x.shape[0]
-        S = self.S
-        ns = self.ns
-        Z = np.empty((R, ns + 16))
-        power = np.zeros(R)
-        lift = np.zeros(R, dtype=bool)
-        tau = fl = wh = None
-        c_tot = dC + self.ct_min_bars
-        for j, sb in enumerate(self.sub_list):
-            Z[:, :ns] = x
-            wh = WW[:, j]
-            Z[:, ns:ns + 8] = wh
-            Z[:, ns + 8:] = WW[:, S + j]
-            Y = Z @ sb.M
-            y = Y[:, :ns]
-            F = Y[:, ns:ns + 4]
-            F += self.F0
-            r = Y[:, ns + 4:]
-            neg = F < 0
-            if neg.any():
-                fl = np.where(neg, -F, 0.0)
-                y += fl @ sb.GlT
-                r = r + fl @ sb.GlrT
-                lift |= neg.any(axis=1)
-            else:
-                fl = None
-            s_ = _solve(Winv, r)
-            tau = dC * s_
-            y += tau @ sb.GtT
-            power += self.hfrac[j] * (c_tot * s_ * s_).sum(axis=1)
-            x = y
-        out = self._outputs(x, wh, tau, np.zeros((R, 4)) if fl is None else fl, None)
-        return x, out, power, lift
+        return wk["xv"][nxt], Y[:, o0:o0 + fz.n_out], power, lift  # (x_g: the view advance expects)
 
     def _non_finite(self, out, st):
         bad = [int(i) for i in np.nonzero(~np.isfinite(out).all(axis=1))[0]]
@@ -905,43 +555,6 @@ class RideCore:
         if st is not None and not np.isfinite(out).all():
             self._non_finite(out, st)
         return out
-
-    def observe(self, out: np.ndarray, c_app: np.ndarray) -> np.ndarray:
-        o = np.empty((out.shape[0], self.n_obs), dtype=np.float32)
-        nm = self.n_meas
-        meas = o[:, :nm]  # the sources are out[:, :n_meas]; clipped after the (monotonic) cast
-        np.multiply(out[:, :nm], self.inv_scale, out=meas, casting="same_kind")
-        np.minimum(meas, np.float32(OBS_CLIP), out=meas)
-        np.maximum(meas, np.float32(-OBS_CLIP), out=meas)
-        u = (c_app - self.ct_min) * self.unit_slope
-        u -= 1.0
-        np.minimum(u, 1.0, out=u)
-        np.maximum(u, -1.0, out=u)
-        o[:, self.n_meas:] = u
-        return o
-
-    def reward_and_metrics(self, out, st, step_info):
-        """Reward terms of this control step (arrays over rows); accumulates the episode sums."""
-        cfg = self.cfg
-        aw = out[:, self.i_wu]
-        aw *= aw  # squares of the weighted (5) and unweighted (5) signals
-        st.acc_w += aw
-        rot = out[:, self.i_rotc]
-        rot *= rot
-        trav2 = rot[:, 0].copy()  # mean square over the links, summed in link order (as the kernel's post)
-        for i in range(1, self.nl):
-            trav2 += rot[:, i]
-        trav2 *= self.inv_nl
-        st.acc_travel += trav2
-        st.acc_power += step_info["power"]
-        wc = self.w_comfort  # elementwise (a matrix-vector product would round by batch size)
-        comfort = aw[:, 0] * wc[0] + aw[:, 1] * wc[1] + aw[:, 2] * wc[2]
-        zero = self._zeros(out.shape[0])
-        r_rot = aw[:, 3:5].sum(axis=1) * (-cfg.w_rot / cfg.a_ref ** 2) if cfg.w_rot else zero
-        r_trav = trav2 * (-cfg.w_travel / SCALE_BAR_ROT ** 2) if cfg.w_travel else zero
-        r_rate = (_da(step_info) ** 2).mean(axis=1) * -cfg.w_rate if cfg.w_rate else zero
-        reward = comfort + r_rot + r_trav + r_rate if (cfg.w_rot or cfg.w_travel or cfg.w_rate) else comfort
-        return reward, dict(reward_comfort=comfort, reward_rot=r_rot, reward_travel=r_trav, reward_rate=r_rate)
 
     def post(self, out, st: BatchState, si: dict):
         """Observation (R, n_obs) and metrics (R, 16) of every row after :meth:`advance` (with the
@@ -962,29 +575,3 @@ class RideCore:
         """:meth:`post` applies (compiled kernel, default reward weights)."""
         cfg = self.cfg
         return self.kernel and not (cfg.w_rot or cfg.w_travel or cfg.w_rate)
-
-    def _zeros(self, R):
-        z = np.zeros(R)
-        z.flags.writeable = False
-        return z
-
-    def metrics(self, out, st, step_info=None):
-        n = np.maximum(st.ep, 1)[:, None]
-        rms = np.sqrt(st.acc_w / n)
-        av = iso2631.vector_sum(rms[:, 0], rms[:, 1], rms[:, 2])
-        R = out.shape[0]
-        return dict(
-            rms=rms, a_v=av, A8=iso2631.a8(av, EXPOSURE_HOURS),
-            travel_rms=np.sqrt(st.acc_travel / n[:, 0]),
-            mean_damper_power=st.acc_power / n[:, 0],
-            damper_power=np.zeros(R) if step_info is None else step_info["power"],
-            lift_off=np.zeros(R, dtype=bool) if step_info is None else step_info["lift"],
-            bar_rot=out[:, self.i_rotc], ct_applied=st.c_app.copy(), seat_acc=out[:, self.i_acc],
-            episode_time=st.ep * self.cfg.control_period)
-
-
-def _da(step_info: dict) -> np.ndarray:
-    """Change of the (clipped) action over the control step (the control-rate penalty's input)."""
-    return step_info["a"] - step_info["a_prev"]
-
-
