@@ -21,7 +21,7 @@ import math
 import sys
 from pathlib import Path
 
-from torsioride_env.envs.core import AXLES  # the environment's own lists
+from torsioride_env.envs.config import AXLES  # the environment's own lists
 from torsioride_env.params import LOADS
 
 from .vec import EVAL_SEED_BASE
@@ -170,13 +170,12 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     add_changes(results)
     for n, d in described.items():
         results[n]["controller"] = d
-    from .controllers import _attr, env_config
-    u = env_config(cfg_env)
-    config = {"axle": args.axle, "load": args.load, "speed_kmh": _attr(u, "speed_kmh", default=args.speed_kmh),
-              "episodes": args.episodes, "seeds": seeds, "env_kwargs": base,
-              "episode_s": _attr(u, "episode_s", default=args.episode_s),
-              "control_period": _attr(u, "control_period"), "actuator_lag": _attr(u, "actuator_lag"),
-              "ct_range": _attr(u, "ct_range"), "envs": [json.loads(k) for k in sorted(venvs)],
+    from .controllers import env_config
+    c = env_config(cfg_env).config  # the environment's public face
+    config = {"axle": args.axle, "load": args.load, "speed_kmh": c.speed_kmh,
+              "episodes": args.episodes, "seeds": seeds, "env_kwargs": base, "episode_s": c.episode_s,
+              "control_period": c.control_period, "actuator_lag": c.actuator_lag,
+              "ct_range": c.ct_range, "envs": [json.loads(k) for k in sorted(venvs)],
               "policy": args.policy}
     print(f"TorsioRide-v0 axle={args.axle} load={args.load}, {args.episodes} evaluation terrains "
           f"(seeds {seeds[0]}..{seeds[-1]})")

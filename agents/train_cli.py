@@ -24,7 +24,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from torsioride_env.envs.core import AXLES  # the environment's own lists
+from torsioride_env.envs.config import AXLES  # the environment's own lists
 from torsioride_env.params import LOADS
 
 def parse_args(argv, prog: str = "torsioride-train"):

@@ -136,11 +136,10 @@ def test_bad_kwargs_name_allowed_values():
 
 
 def test_episode_length_consistency():
-    # registered max_episode_steps 3000 != 100: the unwrapped env cannot see the TimeLimit, so the
-    # mismatch is reported when the episode runs past its terrain record
+    # the environment truncates itself at episode_s; stepping on past it asks for a reset
     env = gym.make("TorsioRide-v0", episode_s=1.0, preroll_s=0.1)
     env.reset(seed=0)
-    with pytest.raises(RuntimeError, match="max_episode_steps"):
+    with pytest.raises(RuntimeError, match="call reset"):
         for _ in range(101):
             env.step(env.action_space.sample())
     env = gym.make("TorsioRide-v0", episode_s=1.0, max_episode_steps=100, preroll_s=0.1)
@@ -149,7 +148,8 @@ def test_episode_length_consistency():
         _, _, te, tr, _ = env.step(env.action_space.sample())
     assert tr and not te
     with pytest.raises(ValueError):
-        gym.make_vec("TorsioRide-v0", num_envs=2, vectorization_mode="vector_entry_point", episode_s=10.0)
+        gym.make_vec("TorsioRide-v0", num_envs=2, vectorization_mode="vector_entry_point", episode_s=10.0,
+                     max_episode_steps=50)
 
 
 # ---------------------------------------------------------------- 5. vector == single
@@ -260,9 +260,9 @@ def test_batched_lu_matches_lapack():
     dC[5:9] = np.repeat(core.ct_max - core.ct_min, 2)  # Ct_max on every bar
     st = core.new_state(R)
     lu = core._implicit_inverse(dC, core._work(st, R))
-    assert isinstance(lu, C._BatchLU)
+    assert isinstance(lu, C.BatchLU)
     r = rng.normal(size=(R, core.nb))
-    W = np.linalg.inv(np.eye(core.nb) - core.sub_list[0].G[None] * dC[:, None, :])
+    W = np.linalg.inv(np.eye(core.nb) - core.sub.G[None] * dC[:, None, :])
     ref = np.einsum("rij,rj->ri", W, r)
     assert np.max(np.abs(C._solve(lu, r) - ref)) < 1e-13 * np.max(np.abs(ref))
     np.testing.assert_allclose(lu.inverse_rows([3, 7]), W[[3, 7]], rtol=0, atol=1e-13 * np.abs(W).max())
@@ -307,9 +307,9 @@ def test_damper_kernel_matches_lapack(axle, dt):
     extreme damping, rows with and without lift-off."""
     C = _need_kernel()
     core = C.RideCore(C.RideConfig(axle=axle, dt=dt), kernel=True)
-    g, nb, ns = core.g, core.nb, core.ns
+    g, nb, ns = core.n_sub, core.nb, core.ns
     fz = core.fused
-    Ht, Hl, Ft, Fl, CL = fz["kern"]
+    Ht, Hl, Ft, Fl, CL = fz.kern
     f0 = ns + g * nb
     rng = np.random.default_rng(1)
     for R in (2, 5, 70):
@@ -317,7 +317,7 @@ def test_damper_kernel_matches_lapack(axle, dt):
         dC[0] = 0.0
         dC[-1] = np.repeat(core.ct_max - core.ct_min, 2)
         cb = dC + core.ct_min_bars
-        Y = rng.normal(size=(R, fz["A"].shape[1]))
+        Y = rng.normal(size=(R, fz.A.shape[1]))
         Y[:, f0:f0 + 4 * g] = rng.uniform(-0.3, 1.0, (R, 4 * g)) * 1e4  # some tires pull: lift-off
         Y[:R // 2, f0:f0 + 4 * g] = np.abs(Y[:R // 2, f0:f0 + 4 * g])  # ... and some rows without
         Y[R // 2:, f0 + 1] = -500.0  # (at least one tire per remaining row)
@@ -451,7 +451,7 @@ def test_shared_matrix_scheme_matches_reference():
     env, r_env = _bang_bang_rms(dt)
     core = env.core
     W = env.unwrapped._st.W[0]
-    g = core.g
+    g = core.n_sub
     mats = {}
     for hi in (True, False):
         ct = core.ct_base.copy()

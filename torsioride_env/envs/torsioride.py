@@ -2,26 +2,34 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import gymnasium as gym
 
-from .core import RideConfig
-from ._common import get_core, info_arrays, info_row, make_spaces
+from .core import DEFAULT_CT_RANGE, RideConfig
+from ._common import RideFace, get_core, info_arrays, info_row, make_spaces, post_info_row
 
 
 def check_spec_steps(spec, cfg: RideConfig, max_episode_steps=None):
-    """The registered time limit must be the episode length in control steps."""
+    """A time limit given to gym.make (not needed: the environment truncates itself at
+    ``episode_s``) must be the episode length in control steps, unless the episode is unbounded."""
     mes = max_episode_steps if max_episode_steps is not None else (None if spec is None else spec.max_episode_steps)
-    if mes is not None and int(mes) != cfg.episode_steps:
+    if mes is not None and cfg.episode_steps is not None and int(mes) != cfg.episode_steps:
         raise ValueError(
             f"max_episode_steps={mes} does not match episode_s / control_period = {cfg.episode_s} / "
-            f"{cfg.control_period} = {cfg.episode_steps}; pass max_episode_steps={cfg.episode_steps} to "
-            f"gym.make / gym.make_vec together with episode_s / control_period")
+            f"{cfg.control_period} = {cfg.episode_steps}; the environment truncates itself at episode_s: "
+            f"leave max_episode_steps out (or pass {cfg.episode_steps})")
 
 
-class TorsioRideEnv(gym.Env):
+def check_action(a: np.ndarray) -> None:
+    """Actions are finite numbers (values outside [-1, 1] are clipped; NaN is refused before any
+    vehicle moves, so the environment stays usable)."""
+    s = a.sum()
+    if s != s and np.isnan(a).any():  # (the sum is NaN if an entry is: one reduction in the usual case)
+        bad = np.nonzero(np.isnan(a).reshape(a.shape[0], -1).any(axis=1))[0].tolist()
+        raise ValueError(f"the action contains NaN (vehicle rows {bad}); actions must be numbers in [-1, 1]")
+
+
+class TorsioRideEnv(RideFace, gym.Env):
     r"""
     ## Description
     A 3-D linear ride model of an articulated forestry skidder (sprung mass, two axles, four
@@ -35,9 +43,12 @@ class TorsioRideEnv(gym.Env):
     ISO 2631-1 filters folded into the state, implicit damper torque, tire lift-off); all vehicles
     share one set of matrices built with Ct_min, the commanded damping above Ct_min enters
     implicitly (see :mod:`torsioride_env.envs.core`).  The physics runs at the internal step
-    ``dt`` (default 2 ms; the first internal step after each control instant is split into
-    ``dt * (1/4, 1/4, 1/2)`` to resolve the damping jump), the agent acts every
-    ``control_period`` (default 10 ms).
+    ``dt`` (default 5 ms), the agent acts every ``control_period`` (default 10 ms).
+
+    The public face (``env.unwrapped``; also on :class:`TorsioRideVectorEnv`): ``config``
+    (:class:`RideConfig`), ``model`` (the :class:`torsioride_env.model.RideModel`), ``links``,
+    ``ct_nominal``, ``ct_bounds``, ``action_to_ct``, ``ct_to_action``, ``passive_action``,
+    ``obs_names``, ``obs_scale``, and for the single env ``vehicle_state()``.
 
     ## Action Space
     ``Box(-1, 1, (n,), float32)``, one entry per suspension link of the suspended axle(s): links
@@ -100,11 +111,15 @@ class TorsioRideEnv(gym.Env):
     control step, and any vehicle whose tire would leave the ground, take the ordinary step).
 
     ## Episode End
-    ``terminated`` is always False (no failure event is modelled).  The episode is truncated by the
-    registered ``TimeLimit`` after ``max_episode_steps = episode_s / control_period`` steps
-    (3000 = 30 s by default).  If you change ``episode_s`` or ``control_period``, pass the matching
-    ``max_episode_steps`` to ``gym.make``; ``reset`` raises ``ValueError`` otherwise.  A non-finite
-    state raises ``FloatingPointError`` naming the configuration and the seed.
+    ``terminated`` is always False (no failure event is modelled).  The environment truncates the
+    episode itself after ``episode_s / control_period`` steps (3000 = 30 s by default; no
+    ``max_episode_steps`` is needed: one given to ``gym.make`` adds Gymnasium's ``TimeLimit``);
+    ``episode_s=None`` means an unbounded episode.  The terrain of records longer than 40 s is
+    synthesised in 40 s blocks as the episode goes (:class:`torsioride_env.terrain.TerrainStream`),
+    so the memory does not grow with the episode length.  A non-finite state raises
+    ``FloatingPointError`` naming the configuration and the seed; a NaN action raises
+    ``ValueError`` before the vehicle moves.  The environment can be copied (``copy.deepcopy``) and
+    pickled at any time; the copy continues exactly like the original.
 
     ## Arguments
     | Parameter | Type | Default | Description |
@@ -113,9 +128,9 @@ class TorsioRideEnv(gym.Env):
     | ``load`` | str | ``"unloaded"`` | ``"unloaded"`` or ``"loaded"`` parameter set |
     | ``speed_kmh`` | float | 5.0 | forward speed, [1, 30] km/h |
     | ``roughness`` | float or TerrainSpec | 1.0 | multiplier of the identified terrain PSD level, or a full ``TerrainSpec`` |
-    | ``control_period`` | float | 0.01 | s, [0.001, 0.1], a multiple of ``dt`` |
-    | ``dt`` | float | 0.005 | internal physics step, s, (0, 0.02]; control_period must be a multiple |
-    | ``episode_s`` | float | 30.0 | episode length, s (a multiple of ``control_period``) |
+    | ``control_period`` | float | 0.01 | s, [0.001, 0.1], 1 to 20 times ``dt`` |
+    | ``dt`` | float | 0.005 | internal physics step, s, (0, 0.02]; control_period must be 1 to 20 times dt |
+    | ``episode_s`` | float or None | 30.0 | episode length, s (a multiple of ``control_period``); None: unbounded |
     | ``preroll_s`` | float | 5.0 | passive pre-roll before the episode, s |
     | ``ct_range`` | (float, float) | (0.1, 10.0) | (Ct_min, Ct_max) as multiples of the nominal Ct, lo <= 1 <= hi |
     | ``actuator_lag`` | float | 0.015 | first-order time constant of the damper, s (0 = none) |
@@ -131,7 +146,7 @@ class TorsioRideEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
 
     def __init__(self, axle="both", load="unloaded", speed_kmh=5.0, roughness=1.0, control_period=0.01,
-                 dt=0.005, episode_s=30.0, preroll_s=5.0, ct_range=(0.1, 10.0), actuator_lag=0.015,
+                 dt=0.005, episode_s=30.0, preroll_s=5.0, ct_range=DEFAULT_CT_RANGE, actuator_lag=0.015,
                  obs_mode="sensors", a_ref=1.0, w_rot=0.0, w_travel=0.0, w_rate=0.0, render_mode=None):
         self.config = RideConfig(axle=axle, load=load, speed_kmh=speed_kmh, roughness=roughness,
                                  control_period=control_period, dt=dt, episode_s=episode_s, preroll_s=preroll_s,
@@ -145,19 +160,10 @@ class TorsioRideEnv(gym.Env):
         self.core = get_core(self.config)
         self.action_space, self.observation_space = make_spaces(self.core)
         self._st = None
-        self._rows2 = None
-        self._last = None
-        self._acc = None
+        self._last = None  # outputs of the last step (vehicle_state)
+        self._a2 = np.zeros((2, self.core.nl), dtype=np.float32)  # the action of the vehicle and its dummy row
 
     # ------------------------------------------------------------------ public helpers
-    @property
-    def obs_names(self) -> list[str]:
-        return list(self.core.obs_names)
-
-    @property
-    def obs_scale(self) -> np.ndarray:
-        return self.core.obs_scale.copy()
-
     def passive_action(self) -> np.ndarray:
         """The action that applies exactly the nominal passive damping on every link."""
         return self.core.a_passive.copy()
@@ -165,6 +171,17 @@ class TorsioRideEnv(gym.Env):
     def ct_from_action(self, action) -> np.ndarray:
         """Commanded damping (N m s/rad per link) of an action."""
         return self.core.action_to_ct(np.asarray(action, dtype=np.float64)[None])[0]
+
+    def vehicle_state(self) -> dict:
+        """The vehicle after the last reset/step: ``q`` generalised coordinates (dict over
+        ``model.COORDS``, m and rad), ``ct_applied`` applied damping per link (N m s/rad),
+        ``seat_acc`` raw seat accelerations x, y, z, roll, pitch (m/s^2, rad/s^2), ``episode_time`` (s)."""
+        if self._st is None:
+            raise gym.error.ResetNeeded("call reset() first")
+        c, st = self.core, self._st
+        return {"q": c.coords(st.x[0]), "ct_applied": st.c_app[0].copy(),
+                "seat_acc": np.array([self._last[i] for i in c.i_acc]),
+                "episode_time": int(st.ep[0]) * self.config.control_period}
 
     def ct_from_unit(self, u) -> np.ndarray:
         """Damping (N m s/rad) of ``damping_link`` observation entries."""
@@ -179,25 +196,32 @@ class TorsioRideEnv(gym.Env):
         if self._st is None:
             self._st = core.new_state(1)
         out = core.reset_rows(self._st, np.array([0]), [self.np_random], [seed])
-        self._acc = [0.0] * 12  # episode sums: 10 squared ISO signals, travel, damper power
         met = core.metrics(out, self._st)
-        self._last = out[0].tolist()
+        self._last = out[0].copy()
         obs = core.observe(out[:1], self._st.c_app[:1])[0]
         return obs, info_row(info_arrays(core, None, met), 0)
 
     def step(self, action):
         if self._st is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        core = self.core
-        a = np.asarray(action, dtype=np.float32).reshape(1, core.nl)
-        st = self._st
-        out, si = core.advance(st, a, check=False)  # steps two rows: see core's "Bit-exactness"
-        o = out[0].tolist()
-        if not math.isfinite(sum(o)):
-            core._non_finite(out, st)
-        self._last = o  # outputs of this step, for render()
-        obs, reward, info = core.single_result(o, st, si, self._acc)
-        return obs, reward, False, False, info
+        core, st, a = self.core, self._st, self._a2
+        a1 = np.asarray(action, dtype=np.float32).reshape(1, core.nl)
+        check_action(a1)
+        a[:] = a1  # the same batch path as the vector env, on the vehicle and its dummy row
+        post = core.post_ok
+        out, si = core.advance(st, a, check=not post)
+        if post:  # compiled observation, reward and metrics
+            obs, met = core.post(out, st, si)
+            info = post_info_row(core, out, st, si, met)
+            reward = info["reward_comfort"]
+        else:
+            reward, terms = core.reward_and_metrics(out, st, si)
+            info = info_row(info_arrays(core, terms, core.metrics(out, st, si)), 0)
+            obs = core.observe(out[:1], st.c_app[:1])
+            reward = float(reward[0])
+        self._last = out[0].copy()
+        n = self.config.episode_steps
+        return obs[0], reward, False, n is not None and int(st.ep[0]) >= n, info
 
     def render(self):
         if self.render_mode is None:
