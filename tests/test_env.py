@@ -60,32 +60,14 @@ def test_passive_action_exact():
         np.testing.assert_allclose(env.ct_from_action(np.ones_like(a)), env.core.ct_max, rtol=1e-6)
 
 
-# ---------------------------------------------------------------- 2. determinism
-def test_seed_determinism():
-    env = gym.make("TorsioRide-v0", preroll_s=0.5)
-    acts = np.random.default_rng(3).uniform(-1, 1, (200, 4)).astype(np.float32)
-
-    def roll(seed):
-        o, _ = env.reset(seed=seed)
-        obs, rew = [o], []
-        for a in acts:
-            o, r, *_ = env.step(a)
-            obs.append(o), rew.append(r)
-        return np.array(obs), np.array(rew), env.unwrapped._st.W[0].copy()
-
-    o1, r1, w1 = roll(7)
-    o2, r2, w2 = roll(7)
-    np.testing.assert_array_equal(o1, o2)
-    np.testing.assert_array_equal(r1, r2)
-    o3, r3, w3 = roll(8)
-    assert not np.allclose(w1, w3) and not np.allclose(o1, o3)
+# ---------------------------------------------------------------- 2. determinism: tests/test_exactness.py
 
 
 # ---------------------------------------------------------------- 3. passive vs frequency domain
 def test_passive_matches_spectral():
     """40 episodes x 30 s = 1200 s with the passive action, vs spectral.ride_metrics (5 %).
 
-    Run with the vector env (bit-identical to single envs, test_vector_matches_single)."""
+    Run with the vector env (equal to single envs to rounding: tests/test_exactness.py)."""
     N = 40
     venv = TorsioRideVectorEnv(num_envs=N, axle="both", speed_kmh=5.0)
     venv.reset(seed=100)
@@ -152,101 +134,7 @@ def test_episode_length_consistency():
         gym.make_vec("TorsioRide-v0", num_envs=2, vectorization_mode="vector_entry_point", episode_s=10.0)
 
 
-# ---------------------------------------------------------------- 5. vector == single
-@pytest.mark.parametrize("N", (1, 3))
-def test_vector_matches_single(N):
-    kw = dict(axle="rear", episode_s=0.5, preroll_s=0.3, speed_kmh=8.0)
-    venv = gym.make_vec("TorsioRide-v0", num_envs=N, vectorization_mode="vector_entry_point",
-                        max_episode_steps=50, **kw)
-    envs = [gym.make("TorsioRide-v0", max_episode_steps=50, **kw) for _ in range(N)]
-    seed = 11
-    vo, _ = venv.reset(seed=seed)
-    so = [e.reset(seed=seed + i)[0] for i, e in enumerate(envs)]
-    np.testing.assert_array_equal(vo, np.array(so))
-    rng = np.random.default_rng(0)
-    need_reset = np.zeros(N, dtype=bool)
-    n_auto = 0
-    for t in range(130):  # > 2 episodes: crosses two autoresets
-        acts = rng.uniform(-1, 1, (N, 2)).astype(np.float32)
-        vo, vr, vte, vtr, vinfo = venv.step(acts)
-        for i, e in enumerate(envs):
-            if need_reset[i]:
-                o, info = e.reset()
-                r, te, tr = 0.0, False, False
-                n_auto += 1
-            else:
-                o, r, te, tr, info = e.step(acts[i])
-            np.testing.assert_array_equal(vo[i], o)
-            assert vr[i] == r and vte[i] == te and vtr[i] == tr
-            assert vinfo["rms_weighted"]["z"][i] == info["rms_weighted"]["z"]
-            need_reset[i] = te or tr
-    assert n_auto >= 2 * N
-
-
-@pytest.mark.parametrize("weights,obs_mode", [(dict(w_rot=0.3, w_travel=0.2, w_rate=0.1), "state"),
-                                              ({}, "state"), ({}, "sensors")])
-def test_single_matches_vector_all_info(weights, obs_mode):
-    """Every info entry, with and without the optional reward terms, the actuator lag on (the single
-    environment computes them on Python floats, the vector environment in numpy or, with the
-    default weights, in the compiled ``post`` kernel)."""
-    kw = dict(axle="both", episode_s=0.3, preroll_s=0.1, actuator_lag=0.02, obs_mode=obs_mode, **weights)
-    venv = TorsioRideVectorEnv(num_envs=3, **kw)
-    envs = [gym.make("TorsioRide-v0", max_episode_steps=30, **kw) for _ in range(3)]
-    venv.reset(seed=4)
-    for i, e in enumerate(envs):
-        e.reset(seed=4 + i)
-    rng = np.random.default_rng(1)
-    for _ in range(25):
-        acts = rng.uniform(-1.2, 1.2, (3, 4)).astype(np.float32)  # also outside the bounds (clipped)
-        vo, vr, _, _, vi = venv.step(acts)
-        for i, e in enumerate(envs):
-            o, r, _, _, info = e.step(acts[i])
-            np.testing.assert_array_equal(vo[i], o)
-            assert vr[i] == r
-            for k, v in info.items():
-                if isinstance(v, dict):
-                    for a, x in v.items():
-                        assert vi[k][a][i] == x, (k, a)
-                else:
-                    np.testing.assert_array_equal(vi[k][i], v, err_msg=k)
-
-
-def test_large_batch_matches_single():
-    """A batch of 70 vehicles (over GJ_MIN_ROWS; BLAS runs matrix-matrix kernels on all of them)
-    against single environments, tire lift-off included: with the compiled kernel bit for bit, as
-    for small batches (every row goes through the same per-row arithmetic); without it (numpy
-    path: an LU vectorised over the batch for the damper solve) to rounding."""
-    from torsioride_env.envs import core as C
-
-    N = C.GJ_MIN_ROWS + 6
-    kw = dict(axle="front", episode_s=0.4, preroll_s=0.1, roughness=25.0, speed_kmh=12.0)
-    venv = gym.make_vec("TorsioRide-v0", num_envs=N, vectorization_mode="vector_entry_point",
-                        max_episode_steps=40, **kw)
-    venv.reset(seed=100)
-    check = (0, 1, N // 2, N - 1)
-    envs = {i: gym.make("TorsioRide-v0", max_episode_steps=40, **kw) for i in check}
-    for i, e in envs.items():
-        e.reset(seed=100 + i)
-    exact = venv.unwrapped.core.kernel
-    rng = np.random.default_rng(2)
-    n_lift = 0
-    for _ in range(35):
-        acts = rng.uniform(-1, 1, (N, 2)).astype(np.float32)
-        vo, vr, _, _, vi = venv.step(acts)
-        n_lift += int(np.sum(vi["lift_off"]))
-        for i, e in envs.items():
-            o, r, _, _, info = e.step(acts[i])
-            if exact:
-                np.testing.assert_array_equal(vo[i], o)
-                assert vr[i] == r and vi["rms_weighted"]["y"][i] == info["rms_weighted"]["y"]
-                assert vi["mean_damper_power"][i] == info["mean_damper_power"]
-            else:
-                np.testing.assert_allclose(vo[i], o, rtol=1e-5, atol=1e-6)
-                assert abs(vr[i] - r) <= 1e-9 * max(1.0, abs(r))
-                assert abs(vi["rms_weighted"]["y"][i] - info["rms_weighted"]["y"]) <= 1e-9 * info["rms_weighted"]["y"]
-    assert n_lift > 0  # lift-off inside the large batch
-
-
+# ---------------------------------------------------------------- 5. vector == single: tests/test_exactness.py
 def test_batched_lu_matches_lapack():
     """The numpy path for large batches (used when the compiled kernel is not built)."""
     from torsioride_env.envs import core as C
@@ -357,33 +245,6 @@ def test_damper_kernel_matches_lapack(axle, dt):
         C._damper.solve(Y, Y.shape[1], *args[2:])
 
 
-@pytest.mark.parametrize("N", (1, 70))
-def test_kernel_env_matches_numpy_path(N):
-    """The whole environment, compiled kernel vs the numpy implementation of the same scheme
-    (LAPACK inverses for a single vehicle, the vectorised LU for 70): same trajectories to
-    rounding, with tire lift-off."""
-    C = _need_kernel()
-    kw = dict(axle="both", episode_s=0.4, preroll_s=0.1, roughness=25.0, speed_kmh=12.0)
-    envs = {}
-    for kern in (True, False):
-        e = TorsioRideVectorEnv(num_envs=N, **kw)
-        e.core = C.RideCore(e.config, kernel=kern)
-        e.reset(seed=7)
-        envs[kern] = e
-    rng = np.random.default_rng(3)
-    n_lift = 0
-    for _ in range(35):
-        acts = rng.uniform(-1, 1, (N, 4)).astype(np.float32)
-        ok, rk, _, _, ik = envs[True].step(acts)
-        on, rn, _, _, inn = envs[False].step(acts)
-        n_lift += int(np.sum(ik["lift_off"]))
-        np.testing.assert_allclose(ok, on, rtol=1e-6, atol=1e-6)
-        np.testing.assert_allclose(rk, rn, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(ik["mean_damper_power"], inn["mean_damper_power"], rtol=1e-9)
-        np.testing.assert_allclose(ik["rms_weighted"]["y"], inn["rms_weighted"]["y"], rtol=1e-9)
-    assert n_lift > 0
-
-
 def test_fast_preroll():
     """The pre-roll integrates the passive linear model exactly, 10 control steps per product; it
     ends near the state the damper scheme reaches (two integrators of the same model), and rows
@@ -409,22 +270,6 @@ def test_fast_preroll():
         del rough.core.advance
     assert np.all(np.isfinite(obs))
     assert len(calls) > 1  # lift-off in the pre-roll: the general path took those steps
-
-
-def test_vector_reset_mask_and_sync_equivalence():
-    kw = dict(axle="front", episode_s=0.3, preroll_s=0.1)
-    venv = TorsioRideVectorEnv(num_envs=3, **kw)
-    sync = gym.vector.SyncVectorEnv([lambda: gym.make("TorsioRide-v0", max_episode_steps=30, **kw)] * 3)
-    a, _ = venv.reset(seed=5)
-    b, _ = sync.reset(seed=5)
-    np.testing.assert_array_equal(a, b)
-    for _ in range(70):
-        act = sync.action_space.sample()
-        ra = venv.step(act)
-        rb = sync.step(act)
-        for x, y in zip(ra[:4], rb[:4]):
-            np.testing.assert_array_equal(x, y)
-    venv.reset(seed=[1, 2, 3], options={"reset_mask": np.array([True, False, True])})
 
 
 # ---------------------------------------------------------------- 6. integration accuracy while switching

@@ -8,15 +8,21 @@ import numpy as np
 from gymnasium import spaces
 
 from ..model import SEAT_OUTPUTS
-from .core import OBS_CLIP, RideConfig, RideCore
+from .core import OBS_CLIP, RideConfig, RideCore, resolve_kernel
 
 CONFIG_KEYS = tuple(RideConfig.__dataclass_fields__)
 
 
+def get_core(cfg: RideConfig, kernel: bool | None = None) -> RideCore:
+    """The shared core of a configuration; ``kernel`` as for :func:`core.resolve_kernel` (None:
+    the TORSIORIDE_KERNEL environment variable, read at every call)."""
+    return _cached_core(cfg, resolve_kernel(kernel))
+
+
 @lru_cache(maxsize=16)
-def get_core(cfg: RideConfig) -> RideCore:
-    """Shared matrices are immutable: build them once per configuration."""
-    return RideCore(cfg)
+def _cached_core(cfg: RideConfig, kernel: bool) -> RideCore:
+    """Shared matrices are immutable: build them once per configuration and implementation."""
+    return RideCore(cfg, kernel=kernel)
 
 
 def make_spaces(core: RideCore):

@@ -33,6 +33,7 @@ switches to an LU vectorised over the batch from GJ_MIN_ROWS rows (equal to roun
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -63,6 +64,26 @@ except ImportError:  # pragma: no cover - installed without a C compiler
 _DGEMM = _blas_capi["dgemm"]
 #: True when the compiled damper kernel is built; RideCore(kernel=...) chooses per core
 HAVE_KERNEL = _damper is not None
+#: environment variable that selects the implementation when ``kernel=None`` (see resolve_kernel)
+KERNEL_ENV = "TORSIORIDE_KERNEL"
+
+
+def resolve_kernel(kernel: bool | None = None) -> bool:
+    """Whether a core uses the compiled kernel: ``kernel`` if given (True requires the build),
+    else the environment variable TORSIORIDE_KERNEL, read now: ``0`` forces the numpy path, ``1``
+    requires the kernel, unset / empty / ``auto`` takes the kernel when it is built."""
+    if kernel is None:
+        v = os.environ.get(KERNEL_ENV, "").strip().lower()
+        if v not in ("", "auto", "0", "1"):
+            raise ValueError(f"{KERNEL_ENV} must be 0 (numpy path), 1 (compiled kernel) or auto, got {v!r}")
+        if v in ("", "auto"):
+            return HAVE_KERNEL
+        kernel = v == "1"
+    if kernel and not HAVE_KERNEL:
+        raise RuntimeError("the compiled damper kernel is not built (pip install -e . with a C compiler; "
+                           f"{KERNEL_ENV}=0 or kernel=False selects the numpy path)")
+    return bool(kernel)
+
 
 AXLES = ("front", "rear", "both")
 OBS_MODES = ("sensors", "state")
@@ -223,13 +244,11 @@ class RideCore:
     """Shared matrices and the batched step of one configuration.
 
     ``kernel``: do the per-vehicle implicit damper solve with the compiled kernel
-    (:mod:`._damper`; default: when it is built) or with numpy (same arithmetic, to rounding)."""
+    (:mod:`._damper`) or with numpy (same scheme, to rounding); None: :func:`resolve_kernel`."""
 
     def __init__(self, cfg: RideConfig, kernel: bool | None = None):
         self.cfg = cfg
-        if kernel and not HAVE_KERNEL:
-            raise RuntimeError("the compiled damper kernel is not built (pip install -e . with a C compiler)")
-        self.kernel = HAVE_KERNEL if kernel is None else bool(kernel)
+        self.kernel = resolve_kernel(kernel)
         p = load_params(cfg.load)
         self.params = p
         self.model = m = assemble(p, cfg.axle)

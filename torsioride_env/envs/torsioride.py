@@ -7,6 +7,7 @@ import math
 import numpy as np
 import gymnasium as gym
 
+from ._blas import blas_limited
 from .core import RideConfig
 from ._common import get_core, info_arrays, info_row, make_spaces
 
@@ -123,6 +124,7 @@ class TorsioRideEnv(gym.Env):
     | ``a_ref`` | float | 1.0 | reference acceleration of the reward, m/s^2 |
     | ``w_rot``, ``w_travel``, ``w_rate`` | float | 0.0 | weights of the optional reward terms |
     | ``render_mode`` | str | None | ``"rgb_array"`` |
+    | ``kernel`` | bool | None | True: the compiled kernel (error if not built), False: the numpy path; None: the environment variable ``TORSIORIDE_KERNEL`` (``0`` numpy, ``1`` kernel), else the kernel when built |
 
     ## Version History
     * v0: initial version.
@@ -132,7 +134,8 @@ class TorsioRideEnv(gym.Env):
 
     def __init__(self, axle="both", load="unloaded", speed_kmh=5.0, roughness=1.0, control_period=0.01,
                  dt=0.005, episode_s=30.0, preroll_s=5.0, ct_range=(0.1, 10.0), actuator_lag=0.015,
-                 obs_mode="sensors", a_ref=1.0, w_rot=0.0, w_travel=0.0, w_rate=0.0, render_mode=None):
+                 obs_mode="sensors", a_ref=1.0, w_rot=0.0, w_travel=0.0, w_rate=0.0, render_mode=None,
+                 kernel=None):
         self.config = RideConfig(axle=axle, load=load, speed_kmh=speed_kmh, roughness=roughness,
                                  control_period=control_period, dt=dt, episode_s=episode_s, preroll_s=preroll_s,
                                  ct_range=tuple(ct_range) if np.ndim(ct_range) == 1 else ct_range,
@@ -142,7 +145,7 @@ class TorsioRideEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=1.0 / self.config.control_period)
-        self.core = get_core(self.config)
+        self.core = get_core(self.config, kernel)
         self.action_space, self.observation_space = make_spaces(self.core)
         self._st = None
         self._rows2 = None
@@ -172,6 +175,7 @@ class TorsioRideEnv(gym.Env):
         return c.ct_min + (np.asarray(u, dtype=np.float64) + 1.0) * 0.5 * (c.ct_max - c.ct_min)
 
     # ------------------------------------------------------------------ gym API
+    @blas_limited
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         check_spec_steps(self.spec, self.config)

@@ -7,6 +7,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ._blas import blas_limited
 from .core import RideConfig
 from ..model import SEAT_OUTPUTS
 from ._common import get_core, info_arrays, make_spaces, with_masks
@@ -16,19 +17,22 @@ from .torsioride import check_spec_steps
 class TorsioRideVectorEnv(VectorEnv):
     """``num_envs`` vehicles of :class:`TorsioRideEnv` in one batch (numpy).
 
-    Same keyword arguments as :class:`TorsioRideEnv` plus ``num_envs`` and ``max_episode_steps``
-    (default ``episode_s / control_period``; must equal it).  Next-step autoreset (Gymnasium 1.x):
-    the step after a vehicle's episode ended resets it (its action is ignored, reward 0,
-    terminated/truncated False, info of the reset).  ``reset(seed=s)`` seeds vehicle i with s + i,
-    later autoresets continue each vehicle's generator, so vehicle i reproduces a single
-    environment reset with seed s + i (``SyncVectorEnv`` semantics) exactly, bit for bit.
+    Same keyword arguments as :class:`TorsioRideEnv` (``kernel`` included) plus ``num_envs`` and
+    ``max_episode_steps`` (default ``episode_s / control_period``; must equal it).  Next-step
+    autoreset (Gymnasium 1.x): the step after a vehicle's episode ended resets it (its action is
+    ignored, reward 0, terminated/truncated False, info of the reset).  ``reset(seed=s)`` seeds
+    vehicle i with s + i, later autoresets continue each vehicle's generator, so vehicle i
+    reproduces a single environment reset with seed s + i (``SyncVectorEnv`` semantics): the same
+    terrain bit for bit, the same trajectory to rounding (bit for bit for ``num_envs=1``; a batch's
+    BLAS products may round differently from two rows', docs/environment.md "Exactness").
     ``info`` holds every key of the single environment's info as an array over vehicles, with
     Gymnasium's ``_key`` masks.
     """
 
     metadata = {"render_modes": [], "render_fps": 100, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, render_mode=None, **kwargs):
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, render_mode=None, kernel=None,
+                 **kwargs):
         if render_mode is not None:
             raise ValueError("TorsioRideVectorEnv does not render; use TorsioRideEnv(render_mode='rgb_array')")
         if int(num_envs) != num_envs or num_envs < 1:
@@ -44,7 +48,7 @@ class TorsioRideVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.render_mode = None
         self.metadata = dict(self.metadata, render_fps=1.0 / self.config.control_period)
-        self.core = get_core(self.config)
+        self.core = get_core(self.config, kernel)
         self.single_action_space, self.single_observation_space = make_spaces(self.core)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -75,6 +79,7 @@ class TorsioRideVectorEnv(VectorEnv):
             rngs.append(self._rngs[r])
         return self.core.reset_rows(self._st, np.asarray(rows), rngs, list(seeds))
 
+    @blas_limited
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
         N = self.num_envs
@@ -115,6 +120,7 @@ class TorsioRideVectorEnv(VectorEnv):
         info = {k: (({a: x[:N] for a, x in v.items()}) if isinstance(v, dict) else v[:N]) for k, v in info.items()}
         return obs, with_masks(info, self._ones)
 
+    @blas_limited
     def step(self, actions):
         if not self._started:
             raise RuntimeError("call reset() before step()")
