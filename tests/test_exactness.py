@@ -395,12 +395,14 @@ def test_kernel_switch(monkeypatch):
     assert TorsioRideEnv().core.kernel == C.HAVE_KERNEL
     assert not gym.make("TorsioRide-v0", kernel=False).unwrapped.core.kernel
     monkeypatch.setattr(C, "HAVE_KERNEL", False)  # a build without a C compiler
-    assert not C.resolve_kernel(None)
+    assert not TorsioRideEnv().core.kernel
     with pytest.raises(RuntimeError, match="kernel=False"):
-        C.resolve_kernel(True)
+        TorsioRideEnv(kernel=True)
     monkeypatch.setenv("TORSIORIDE_KERNEL", "1")
     with pytest.raises(RuntimeError, match="not built"):
-        C.resolve_kernel(None)
+        TorsioRideVectorEnv(2)
+    with pytest.raises(RuntimeError, match="not built"):
+        C.RideCore(C.RideConfig(), kernel=None)
 
 
 def _blas_threads():

@@ -8,15 +8,17 @@ import numpy as np
 from gymnasium import spaces
 
 from ..model import SEAT_OUTPUTS
-from .core import OBS_CLIP, RideConfig, RideCore, resolve_kernel
+from . import core as _core
+from ._kernel import resolve_kernel
+from .core import OBS_CLIP, RideConfig, RideCore
 
 CONFIG_KEYS = tuple(RideConfig.__dataclass_fields__)
 
 
 def get_core(cfg: RideConfig, kernel: bool | None = None) -> RideCore:
-    """The shared core of a configuration; ``kernel`` as for :func:`core.resolve_kernel` (None:
-    the TORSIORIDE_KERNEL environment variable, read at every call)."""
-    return _cached_core(cfg, resolve_kernel(kernel))
+    """The shared core of a configuration; ``kernel``: see :mod:`._kernel` (None: the
+    TORSIORIDE_KERNEL environment variable, read at every call)."""
+    return _cached_core(cfg, resolve_kernel(kernel, _core.HAVE_KERNEL))
 
 
 @lru_cache(maxsize=16)

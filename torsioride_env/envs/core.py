@@ -22,18 +22,16 @@ jumps between Ct_min and Ct_max every control step (tests).
 The terrain input over each internal step is the mean of the terrain samples at its ends (the
 same hold rule as ``simulate.held_inputs``).
 
-Bit-exactness.  numpy computes ``x @ M`` with a matrix-vector kernel for a single row and a
-matrix-matrix kernel otherwise, which round differently; the core therefore always steps at
-least two rows (a single environment carries one dummy row), so that a vehicle's trajectory does
-not depend on the batch it is stepped in.  With the compiled kernel every other operation is per
-row, so a vehicle's numbers are the same in any batch (tested up to 70 vehicles); the numpy path
-switches to an LU vectorised over the batch from GJ_MIN_ROWS rows (equal to rounding).
+Exactness.  The core always steps at least two rows (a single environment carries one dummy
+row; numpy would use a matrix-vector kernel for one), so a single env and a vector env of one
+vehicle run the same calls, bit for bit.  Other batch sizes run BLAS products of other shapes,
+which may round differently by CPU and BLAS kernel: equal to rounding (docs/environment.md,
+"Exactness").  The numpy path switches to an LU vectorised over the batch from GJ_MIN_ROWS rows.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,6 +42,7 @@ from ..model import COORDS, SEAT_OUTPUTS, assemble
 from ..params import LOADS, load_params
 from ..simulate import DiscreteRide, quasi_static_state
 from ..spectral import EXPOSURE_HOURS, terrain_spec
+from ._kernel import resolve_kernel
 
 try:  # the gufunc behind numpy.linalg.inv, without its per-call checks (the matrices are ours)
     from numpy.linalg import _umath_linalg as _ul
@@ -64,26 +63,6 @@ except ImportError:  # pragma: no cover - installed without a C compiler
 _DGEMM = _blas_capi["dgemm"]
 #: True when the compiled damper kernel is built; RideCore(kernel=...) chooses per core
 HAVE_KERNEL = _damper is not None
-#: environment variable that selects the implementation when ``kernel=None`` (see resolve_kernel)
-KERNEL_ENV = "TORSIORIDE_KERNEL"
-
-
-def resolve_kernel(kernel: bool | None = None) -> bool:
-    """Whether a core uses the compiled kernel: ``kernel`` if given (True requires the build),
-    else the environment variable TORSIORIDE_KERNEL, read now: ``0`` forces the numpy path, ``1``
-    requires the kernel, unset / empty / ``auto`` takes the kernel when it is built."""
-    if kernel is None:
-        v = os.environ.get(KERNEL_ENV, "").strip().lower()
-        if v not in ("", "auto", "0", "1"):
-            raise ValueError(f"{KERNEL_ENV} must be 0 (numpy path), 1 (compiled kernel) or auto, got {v!r}")
-        if v in ("", "auto"):
-            return HAVE_KERNEL
-        kernel = v == "1"
-    if kernel and not HAVE_KERNEL:
-        raise RuntimeError("the compiled damper kernel is not built (pip install -e . with a C compiler; "
-                           f"{KERNEL_ENV}=0 or kernel=False selects the numpy path)")
-    return bool(kernel)
-
 
 AXLES = ("front", "rear", "both")
 OBS_MODES = ("sensors", "state")
@@ -244,11 +223,11 @@ class RideCore:
     """Shared matrices and the batched step of one configuration.
 
     ``kernel``: do the per-vehicle implicit damper solve with the compiled kernel
-    (:mod:`._damper`) or with numpy (same scheme, to rounding); None: :func:`resolve_kernel`."""
+    (:mod:`._damper`) or with numpy (same scheme, to rounding); None: see :mod:`._kernel`."""
 
     def __init__(self, cfg: RideConfig, kernel: bool | None = None):
         self.cfg = cfg
-        self.kernel = resolve_kernel(kernel)
+        self.kernel = resolve_kernel(kernel, HAVE_KERNEL)
         p = load_params(cfg.load)
         self.params = p
         self.model = m = assemble(p, cfg.axle)
@@ -733,7 +712,7 @@ class RideCore:
 
         Written for few numpy calls (a single environment steps two rows, so the cost of a call,
         not its arithmetic, sets its speed); every row goes through the same operations, so a
-        vehicle's numbers do not depend on the other rows (see the module docstring)."""
+        vehicle's numbers do not depend on the other rows (to rounding: see the module docstring)."""
         single = st.n == 1  # one vehicle and its mirrored dummy row
         if single:  # the same arithmetic on Python floats (4 links: a numpy call costs more)
             c_app = st.c_app[0].tolist()

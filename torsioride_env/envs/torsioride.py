@@ -124,7 +124,7 @@ class TorsioRideEnv(gym.Env):
     | ``a_ref`` | float | 1.0 | reference acceleration of the reward, m/s^2 |
     | ``w_rot``, ``w_travel``, ``w_rate`` | float | 0.0 | weights of the optional reward terms |
     | ``render_mode`` | str | None | ``"rgb_array"`` |
-    | ``kernel`` | bool | None | True: the compiled kernel (error if not built), False: the numpy path; None: the environment variable ``TORSIORIDE_KERNEL`` (``0`` numpy, ``1`` kernel), else the kernel when built |
+    | ``kernel`` | bool | None | True: compiled kernel, False: numpy path; None: ``TORSIORIDE_KERNEL`` (0/1), else the kernel if built |
 
     ## Version History
     * v0: initial version.
@@ -195,7 +195,7 @@ class TorsioRideEnv(gym.Env):
         core = self.core
         a = np.asarray(action, dtype=np.float32).reshape(1, core.nl)
         st = self._st
-        out, si = core.advance(st, a, check=False)  # steps two rows: see core's "Bit-exactness"
+        out, si = core.advance(st, a, check=False)  # steps two rows: see core's "Exactness"
         o = out[0].tolist()
         if not math.isfinite(sum(o)):
             core._non_finite(out, st)
