@@ -17,8 +17,9 @@ TorsioRide figure is measured twice, with those default threads and "pinned" (in
 so that the environment's speed can be seen not to depend on the user's environment variables.
 
 The figures are measured in ``--repeat`` rounds; each round times one window of ``--seconds``
-of every environment in turn (CartPole, single, N = 1, 64, 256, 1024, default then pinned), and
-each figure is the best of its windows.  Interleaving makes the ratios robust to a (virtual)
+of every environment in turn (CartPole, single, N = 1, 64, 256, 1024; each TorsioRide one with
+default threads and pinned back to back, in alternating order), and each figure is the best of
+its windows.  Interleaving makes the ratios robust to a (virtual)
 machine whose speed drifts during the run: every figure sees the same spells of slowness."""
 
 import os
@@ -70,23 +71,26 @@ def _thread_env() -> str:
 
 
 def _round(rnd, args, envs, venvs, left, per_step, runs):
-    """One window of every environment (default threads, then pinned)."""
+    """One window of every environment; each TorsioRide env with default threads and pinned back
+    to back, the order alternating between rounds (a drifting machine load hits both alike)."""
     from threadpoolctl import threadpool_limits
 
     runs["cart"].append(_time_single(envs["cart"], args.seconds))
-    for pinned in (False, True):
-        tag = "p" if pinned else ""
-        with threadpool_limits(limits=1, user_api="blas") if pinned else _Null():
+    order = ("", "p") if rnd % 2 == 0 else ("p", "")
+    for tag in order:
+        with threadpool_limits(limits=1, user_api="blas") if tag else _Null():
             runs["single" + tag].append(_time_single(envs["single" + tag], args.seconds))
-            for n, venv in venvs.items():
-                want = min(int(args.seconds / per_step[n]) + 1, venv.unwrapped.max_episode_steps - 1)
-                if left[n] < max(5, want):  # not enough of the episode left: reset (untimed)
-                    venv.reset(seed=1000 * (rnd + 1))
-                    left[n] = venv.unwrapped.max_episode_steps - 1
+    for n, venv in venvs.items():
+        for tag in order:
+            want = min(int(args.seconds / per_step[n]) + 1, venv.unwrapped.max_episode_steps - 1)
+            if left[n] < max(5, want):  # not enough of the episode left: reset (untimed)
+                venv.reset(seed=1000 * (rnd + 1))
+                left[n] = venv.unwrapped.max_episode_steps - 1
+            with threadpool_limits(limits=1, user_api="blas") if tag else _Null():
                 sps_k, used = _time_vector(venv, args.seconds, max_steps=min(left[n], want))
-                runs[f"{n}{tag}"].append(sps_k)
-                per_step[n] = n / sps_k
-                left[n] -= used
+            runs[f"{n}{tag}"].append(sps_k)
+            per_step[n] = n / sps_k
+            left[n] -= used
 
 
 class _Null:
