@@ -8,12 +8,20 @@ import numpy as np
 from gymnasium import spaces
 
 from ..model import SEAT_OUTPUTS
+from . import core as _core
+from ._kernel import resolve_kernel
 from .core import OBS_CLIP, RideConfig, RideCore
 
+def get_core(cfg: RideConfig, kernel: bool | None = None) -> RideCore:
+    """The shared core of a configuration; ``kernel``: see :mod:`._kernel` (None: the
+    TORSIORIDE_KERNEL environment variable, read at every call)."""
+    return _cached_core(cfg, resolve_kernel(kernel, _core.HAVE_KERNEL))
+
+
 @lru_cache(maxsize=16)
-def get_core(cfg: RideConfig) -> RideCore:
-    """Shared matrices are immutable: build them once per configuration."""
-    return RideCore(cfg)
+def _cached_core(cfg: RideConfig, kernel: bool) -> RideCore:
+    """Shared matrices are immutable: build them once per configuration and implementation."""
+    return RideCore(cfg, kernel=kernel)
 
 
 class RideFace:

@@ -22,12 +22,11 @@ jumps between Ct_min and Ct_max every control step (tests).
 The terrain input over each internal step is the mean of the terrain samples at its ends (the
 same hold rule as ``simulate.held_inputs``).
 
-Bit-exactness.  numpy computes ``x @ M`` with a matrix-vector kernel for a single row and a
-matrix-matrix kernel otherwise, which round differently; the core therefore always steps at
-least two rows (a single environment carries one dummy row), so that a vehicle's trajectory does
-not depend on the batch it is stepped in.  With the compiled kernel every other operation is per
-row, so a vehicle's numbers are the same in any batch (tested up to 70 vehicles); the numpy path
-switches to an LU vectorised over the batch from GJ_MIN_ROWS rows (equal to rounding).
+Exactness.  The core always steps at least two rows (a single environment carries one dummy
+row; numpy would use a matrix-vector kernel for one), so a single env and a vector env of one
+vehicle run the same calls, bit for bit.  Other batch sizes run BLAS products of other shapes,
+which may round differently by CPU and BLAS kernel: equal to rounding (docs/environment.md,
+"Exactness").  The numpy path switches to an LU vectorised over the batch from GJ_MIN_ROWS rows.
 """
 
 from __future__ import annotations
@@ -47,6 +46,7 @@ from .fused import PREROLL_BLOCK, FusedSteps, _Sub
 from .linalg import BatchLU, dgemm_capsule, inv as _inv, solve as _solve
 from .task import (OBS_CLIP, SCALE_ACC, SCALE_ANG, SCALE_BAR_ROT, SCALE_POS, SCALE_RATE,  # noqa: F401 (re-exported)
                    SCALE_ROT_ACC, SCALE_VEL, RideTask, _da)
+from ._kernel import resolve_kernel
 
 try:  # the optional compiled damper kernel (setup.py; C source: _damper.c)
     from . import _damper
@@ -107,13 +107,11 @@ class RideCore(FusedSteps, RideTask):
     """Shared matrices and the batched step of one configuration.
 
     ``kernel``: do the per-vehicle implicit damper solve with the compiled kernel
-    (:mod:`._damper`; default: when it is built) or with numpy (same arithmetic, to rounding)."""
+    (:mod:`._damper`) or with numpy (same scheme, to rounding); None: see :mod:`._kernel`."""
 
     def __init__(self, cfg: RideConfig, kernel: bool | None = None):
         self.cfg = cfg
-        if kernel and not HAVE_KERNEL:
-            raise RuntimeError("the compiled damper kernel is not built (pip install -e . with a C compiler)")
-        self.kernel = HAVE_KERNEL if kernel is None else bool(kernel)
+        self.kernel = resolve_kernel(kernel, HAVE_KERNEL)
         p = load_params(cfg.load)
         self.params = p
         self.model = assemble(p, cfg.axle)
@@ -323,7 +321,7 @@ class RideCore(FusedSteps, RideTask):
 
         Written for few numpy calls (a single environment steps two rows, so the cost of a call,
         not its arithmetic, sets its speed); every row goes through the same operations, so a
-        vehicle's numbers do not depend on the other rows (see the module docstring)."""
+        vehicle's numbers do not depend on the other rows (to rounding: see the module docstring)."""
         single = st.n == 1  # one vehicle and its mirrored dummy row
         R = action.shape[0]
         wk = self._work(st, -1 if single else R)
