@@ -1,0 +1,185 @@
+"""Statistics of the benchmark (issue 12, §3): intervals over terrains and over training seeds.
+
+Units: A(8) values in m/s^2; relative changes in % (negative = better than the baseline);
+``gap_closed`` is a fraction (1 = the controller reaches the bound, 0 = passive).
+
+* Over evaluation terrains (one A(8) per terrain, the terrains in the same order for every
+  controller, so that comparisons are paired):
+
+  - :func:`mean_ci` - the mean with its 95 % bootstrap interval (``scipy.stats.bootstrap``,
+    BCa, resampling terrains);
+  - :func:`paired_change` - the per-terrain relative change ``100 (A8_ctrl / A8_base - 1)``, its mean
+    and the bootstrap interval of that mean (terrains resampled with their pair);
+  - :func:`gap_closed` - ``(sum A8_passive - sum A8_ctrl) / (sum A8_passive - sum A8_bound)``
+    (a ratio of means over the terrains, which stays finite where one terrain's gap is
+    small), with the bootstrap interval of the triplets resampled together;
+  - :func:`terrain_summary` - the JSON block of every controller (``per_terrain``, ``A8``,
+    ``A8_ci``, ``change_vs_passive``, ``gap_closed``).
+
+* Over training seeds (runs x terrains, rliable's convention of runs x tasks):
+  :func:`aggregate_runs` - the interquartile mean (IQM) with rliable's stratified bootstrap
+  interval and the probability of improvement over a named baseline.  The score is "higher is
+  better": :func:`improvement_score` turns A(8) into ``1 - A8 / A8_passive`` per terrain.
+
+All randomness comes from the ``numpy.random.Generator`` passed in (rliable needs a legacy
+``RandomState``, seeded from that generator).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from scipy import stats
+
+LEVEL = 0.95
+N_RESAMPLES = 10000
+
+
+def _vec(values, name: str) -> np.ndarray:
+    v = np.asarray(values, dtype=float)
+    if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be a non-empty 1-D sequence of finite numbers, got shape {v.shape}")
+    return v
+
+
+def _interval(data: tuple, statistic, rng: np.random.Generator, paired: bool, level: float, n_resamples: int):
+    """[lo, hi] bootstrap interval (BCa; percentile where BCa is undefined), None for one terrain."""
+    if data[0].size < 2:
+        return None
+    if np.all([np.ptp(d) == 0 for d in data]):  # no spread: the interval is the point
+        v = float(statistic(*[d[None] for d in data], axis=-1)[0])
+        return [v, v]
+    for method in ("BCa", "percentile"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # (BCa's degenerate-sample warning: fall back)
+            r = stats.bootstrap(data, statistic, paired=paired, vectorized=True, confidence_level=level,
+                                n_resamples=n_resamples, method=method, random_state=rng)
+        lo, hi = float(r.confidence_interval.low), float(r.confidence_interval.high)
+        if np.isfinite(lo) and np.isfinite(hi):
+            return [lo, hi]
+    return None
+
+
+def _mean(x, axis=-1):
+    return np.mean(x, axis=axis)
+
+
+def mean_ci(values, rng: np.random.Generator, level: float = LEVEL, n_resamples: int = N_RESAMPLES) -> dict:
+    """``{"mean", "ci": [lo, hi] or None (one value), "n"}`` of the values (e.g. A(8) per terrain)."""
+    v = _vec(values, "values")
+    return {"mean": float(v.mean()), "ci": _interval((v,), _mean, rng, False, level, n_resamples), "n": int(v.size)}
+
+
+def paired_change(ctrl, base, rng: np.random.Generator, level: float = LEVEL,
+                  n_resamples: int = N_RESAMPLES) -> dict:
+    """Relative change of ``ctrl`` against ``base`` on the same terrains, in %:
+    ``{"mean", "ci", "per_terrain"}`` with per_terrain ``100 (ctrl / base - 1)``."""
+    c, b = _vec(ctrl, "ctrl"), _vec(base, "base")
+    if c.shape != b.shape:
+        raise ValueError(f"ctrl and base must be on the same terrains, got {c.size} and {b.size} values")
+    if np.any(b <= 0):
+        raise ValueError("base values must be > 0 (A(8), m/s^2)")
+    d = 100.0 * (c / b - 1.0)
+    return {"mean": float(d.mean()), "ci": _interval((d,), _mean, rng, False, level, n_resamples),
+            "per_terrain": d.tolist()}
+
+
+def _gap(p, c, b, axis=-1):
+    return (p - c).sum(axis=axis) / (p - b).sum(axis=axis)
+
+
+def gap_closed(ctrl, passive, bound, rng: np.random.Generator, level: float = LEVEL,
+               n_resamples: int = N_RESAMPLES) -> dict:
+    """Fraction of the passive -> bound gap closed: ``{"mean", "ci", "per_terrain"}``, ``mean`` =
+    (sum passive - sum ctrl) / (sum passive - sum bound) over the terrains (paired bootstrap of the
+    terrain triplets); ``per_terrain`` the same ratio on each terrain."""
+    c, p, b = _vec(ctrl, "ctrl"), _vec(passive, "passive"), _vec(bound, "bound")
+    if not (c.shape == p.shape == b.shape):
+        raise ValueError("ctrl, passive and bound must be on the same terrains")
+    if not np.all(p - b > 0):
+        raise ValueError("the bound must be below passive on every terrain (gap > 0)")
+    return {"mean": float(_gap(p, c, b)), "ci": _interval((p, c, b), _gap, rng, True, level, n_resamples),
+            "per_terrain": ((p - c) / (p - b)).tolist()}
+
+
+def terrain_summary(per_terrain: dict, rng: np.random.Generator, passive: str = "passive",
+                    bound: str | None = "bound", level: float = LEVEL, n_resamples: int = N_RESAMPLES) -> dict:
+    """The statistics block of every controller from ``{name: A8 per terrain}`` (same terrain order).
+
+    Keys per controller: ``per_terrain``, ``A8`` (mean over terrains), ``A8_ci``, and when the
+    baselines are present ``change_vs_passive`` ({mean, ci}, %) and ``gap_closed`` ({mean, ci})."""
+    out = {}
+    p = per_terrain.get(passive)
+    b = per_terrain.get(bound) if bound else None
+    for name, vals in per_terrain.items():
+        v = _vec(vals, name)
+        m = mean_ci(v, rng, level, n_resamples)
+        rec = {"per_terrain": v.tolist(), "A8": m["mean"], "A8_ci": m["ci"]}
+        if p is not None:
+            ch = paired_change(v, p, rng, level, n_resamples)
+            rec["change_vs_passive"] = {"mean": ch["mean"], "ci": ch["ci"]}
+            if b is not None:
+                gc = gap_closed(v, p, b, rng, level, n_resamples)
+                rec["gap_closed"] = {"mean": gc["mean"], "ci": gc["ci"]}
+        out[name] = rec
+    return out
+
+
+def excludes_zero(ci) -> bool:
+    """A paired interval excluding 0: the only case where "beats" may be written (else a tie)."""
+    return ci is not None and (ci[0] > 0 or ci[1] < 0)
+
+
+# ---------------------------------------------------------------------------------- training seeds
+def improvement_score(a8, a8_passive) -> np.ndarray:
+    """Higher-is-better score of rliable from A(8) (runs x terrains): ``1 - A8 / A8_passive``,
+    ``A8_passive`` per terrain (broadcast over runs)."""
+    a = np.asarray(a8, float)
+    p = np.asarray(a8_passive, float)
+    return 1.0 - a / p
+
+
+def _random_state(rng: np.random.Generator) -> np.random.RandomState:
+    return np.random.RandomState(int(rng.integers(2 ** 32)))
+
+
+def aggregate_runs(scores: dict, rng: np.random.Generator, baseline: str | None = None, reps: int = 20000,
+                   level: float = LEVEL) -> dict:
+    """rliable aggregate over training seeds.
+
+    ``scores``: {name: array (runs, terrains)}, higher is better (e.g. :func:`improvement_score`),
+    every entry over the same terrains.  Returns ``{"iqm": {name: {"value", "ci"}}, and with a
+    ``baseline`` (a key of scores) "probability_of_improvement": {name: {"value", "ci"}}}``: the
+    interquartile mean with rliable's stratified bootstrap interval (runs resampled within each
+    terrain), and P(score of name > score of baseline) on a random terrain."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    S = {}
+    for k, v in scores.items():
+        a = np.asarray(v, float)
+        if a.ndim != 2 or a.shape[0] < 1 or not np.all(np.isfinite(a)):
+            raise ValueError(f"scores[{k!r}] must be a finite (runs, terrains) array, got shape {a.shape}")
+        S[k] = a
+    tasks = {a.shape[1] for a in S.values()}
+    if len(tasks) != 1:
+        raise ValueError(f"every entry must be on the same terrains, got {sorted(tasks)} terrains")
+    if baseline is not None and baseline not in S:
+        raise ValueError(f"baseline {baseline!r} not in scores ({', '.join(S)})")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)  # (arch: random_state is deprecated)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        pt, ci = rly.get_interval_estimates(S, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps,
+                                            confidence_interval_size=level, random_state=_random_state(rng))
+        out = {"iqm": {k: {"value": float(pt[k][0]), "ci": [float(ci[k][0, 0]), float(ci[k][1, 0])],
+                           "runs": int(S[k].shape[0])} for k in S}}
+        if baseline is not None:
+            pairs = {k: (S[k], S[baseline]) for k in S if k != baseline}
+            if pairs:
+                pt, ci = rly.get_interval_estimates(pairs, metrics.probability_of_improvement, reps=reps,
+                                                    confidence_interval_size=level, random_state=_random_state(rng))
+                out["probability_of_improvement"] = {
+                    k: {"value": float(np.ravel(pt[k])[0]), "ci": [float(np.ravel(ci[k])[0]), float(np.ravel(ci[k])[1])],
+                        "baseline": baseline} for k in pairs}
+    return out
