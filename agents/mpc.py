@@ -46,6 +46,11 @@ from torsioride_env.simulate import ContinuousRide, zoh
 
 from .controllers import CLIPPED_LQR_RHO, Controller, comfort_lqr_gain, reduced_coords
 
+#: default horizon (control steps): the best of N = 2, 3, 5 on the tuning terrains 20000-20002
+#: (3 x 10 s, unloaded, front and both; no evaluation terrain): front +0.08 / +0.03 / +0.03 %,
+#: both +1.11 / +0.26 / +0.55 % A(8) against clipped_lqr (docs/agents.md, "Yardsticks")
+HORIZON = 3
+
 
 def _face(env):
     """Public face of issue 11 (model, links, ct_bounds, config, obs_names, obs_scale), with the
@@ -74,7 +79,8 @@ class _Plan:
     damping is ``c_k = (1 - lm) c_cmd,k + lm a_(k-1)``, ``a_k = (1 - le) c_cmd,k + le a_(k-1)``,
     ``a_(-1)`` the applied damping observed now; without it ``c_k = c_cmd,k``."""
 
-    def __init__(self, model, links, lo, hi, Tc: float, horizon: int, rho: float, lag=(0.0, 0.0)):
+    def __init__(self, model, links, lo, hi, Tc: float, horizon: int, rho: float, lag=(0.0, 0.0),
+                 discount: float = 1.0):
         self.model, self.N = model, int(horizon)
         bars = np.array([2 * i + s for i in links for s in (0, 1)])
         nl, nb, N = len(links), len(bars), int(horizon)
@@ -100,6 +106,9 @@ class _Plan:
                 Gd[k * nb:(k + 1) * nb, j * nb:(j + 1) * nb] = self.K @ AP[k - 1 - j] @ B
                 Gr[k * nb:(k + 1) * nb, j * nb:(j + 1) * nb] = self.Jr @ AP[k - 1 - j] @ B
         self.Gd, self.Gr = Gd, Gr
+        # stage weights discount^k of the deviation terms (1: the cost of the module docstring)
+        wk = np.repeat(float(discount) ** (0.5 * np.arange(N)), nb)
+        self.Wd = wk[:, None]
         # applied damping c (N nl) = Lz z + Lc_nom (ct_nom tiled) + la (observed applied damping)
         lm, le = (float(v) for v in lag)
         Lp = np.zeros((N, N))
@@ -132,8 +141,8 @@ class _Plan:
             E[k * nb + np.arange(nb), k * nl + li] = rates[k]
         dlt0 = self.c_nom_part + (self.la @ c_app if self.lagged else 0.0)
         Uz, u0 = E @ self.Lz, E @ dlt0
-        G = self.Gd @ Uz
-        h = self.dx @ x0 + self.Gd @ u0
+        G = self.Wd * (self.Gd @ Uz)
+        h = self.Wd[:, 0] * (self.dx @ x0 + self.Gd @ u0)
         P = G.T @ G
         sc = 1.0 / max(np.abs(np.diag(P)).max(), 1e-300)
         return P * sc, (G.T @ h) * sc, Uz, u0
@@ -166,7 +175,7 @@ class _Vehicle:
         self.solver.update(Px=P[pl.P_rows, pl.P_cols], q=q)
         if self.z is not None and N > 1:
             self.solver.warm_start(x=np.concatenate([self.z[nl:], self.z[-nl:]]))
-        res = self.solver.solve()
+        res = self.solver.solve(raise_error=False)
         self.iters += res.info.iter
         z = res.x if res.x is not None and np.all(np.isfinite(res.x)) else np.zeros(pl.nv)
         z = np.clip(z, pl.z_lo, pl.z_hi)
@@ -178,13 +187,16 @@ class _Vehicle:
 class SemiActiveMPC(Controller):
     """Causal semi-active MPC on the full-state ("state", oracle) observation (module docstring).
 
-    ``horizon``: N control steps (N = 1 is clipped_lqr); ``rho``: the LQR effort weight (default
-    ``CLIPPED_LQR_RHO`` of the set-up); ``eps``: OSQP's absolute and relative tolerance.
+    ``horizon``: N control steps (N = 1 with ``lag=False`` is clipped_lqr); ``rho``: the LQR effort
+    weight (default ``CLIPPED_LQR_RHO`` of the set-up); ``eps``: OSQP's absolute and relative
+    tolerance; ``lag``: model the env's first-order actuator in the prediction (measured worse,
+    off by default); ``discount``: weight discount^k of the k-th deviation term (1 = the cost above).
     ``step_seconds`` accumulates the wall time per vehicle step (``time_per_step()``)."""
 
     obs_mode = "state"
 
-    def __init__(self, env, horizon: int = 10, rho: float | None = None, eps: float = 1e-8, lag: bool = True):
+    def __init__(self, env, horizon: int = HORIZON, rho: float | None = None, eps: float = 1e-8, lag: bool = False,
+                 discount: float = 1.0):
         f = _face(env)
         if f["config"].obs_mode != "state":
             raise ValueError(f"controller 'mpc' needs obs_mode='state', the environment has {f['config'].obs_mode!r}")
@@ -202,7 +214,8 @@ class SemiActiveMPC(Controller):
         if self.lag:  # the env's first-order actuator (TorsioRideEnv, Action Space)
             le = float(np.exp(-cfg.control_period / cfg.actuator_lag))
             lag_c = (cfg.actuator_lag / cfg.control_period * (1.0 - le), le)
-        self.plan = _Plan(m, f["links"], f["lo"], f["hi"], cfg.control_period, self.horizon, self.rho, lag_c)
+        self.plan = _Plan(m, f["links"], f["lo"], f["hi"], cfg.control_period, self.horizon, self.rho, lag_c,
+                          discount)
         self.name = f"mpc_N{self.horizon}" + ("" if self.lag else "_nolag")
         names, scale = f["obs_names"], f["obs_scale"]
         kept = reduced_coords(m)

@@ -27,6 +27,7 @@ All randomness comes from the ``numpy.random.Generator`` passed in (rliable need
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
 import numpy as np
@@ -144,6 +145,30 @@ def _random_state(rng: np.random.Generator) -> np.random.RandomState:
     return np.random.RandomState(int(rng.integers(2 ** 32)))
 
 
+@contextlib.contextmanager
+def _global_numpy_seed(rng: np.random.Generator):
+    """rliable 1.2's StratifiedBootstrap draws its indices from numpy's *global* generator
+    (``np.random.choice`` in ``update_indices``), ignoring ``random_state``: seed the global
+    generator from ``rng`` for the duration of the call and restore its state afterwards, so that
+    results are reproducible and no global state leaks."""
+    saved = np.random.get_state()
+    np.random.seed(int(rng.integers(2 ** 32)))
+    try:
+        yield
+    finally:
+        np.random.set_state(saved)
+
+
+def _poi(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """rliable's ``metrics.probability_of_improvement`` (mean over terrains of the Mann-Whitney U
+    statistic / (runs_x runs_y), i.e. P(x > y) + P(x = y) / 2), vectorised: rliable calls
+    ``scipy.stats.mannwhitneyu`` once per terrain and bootstrap sample (~10 ms each); the test
+    checks the two agree."""
+    gt = (x[:, None, :] > y[None, :, :]).mean(axis=(0, 1))
+    eq = (x[:, None, :] == y[None, :, :]).mean(axis=(0, 1))
+    return np.array([np.mean(gt + 0.5 * eq)])
+
+
 def aggregate_runs(scores: dict, rng: np.random.Generator, baseline: str | None = None, reps: int = 20000,
                    level: float = LEVEL) -> dict:
     """rliable aggregate over training seeds.
@@ -167,7 +192,7 @@ def aggregate_runs(scores: dict, rng: np.random.Generator, baseline: str | None 
         raise ValueError(f"every entry must be on the same terrains, got {sorted(tasks)} terrains")
     if baseline is not None and baseline not in S:
         raise ValueError(f"baseline {baseline!r} not in scores ({', '.join(S)})")
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _global_numpy_seed(rng):
         warnings.simplefilter("ignore", FutureWarning)  # (arch: random_state is deprecated)
         warnings.simplefilter("ignore", DeprecationWarning)
         pt, ci = rly.get_interval_estimates(S, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps,
@@ -177,7 +202,7 @@ def aggregate_runs(scores: dict, rng: np.random.Generator, baseline: str | None 
         if baseline is not None:
             pairs = {k: (S[k], S[baseline]) for k in S if k != baseline}
             if pairs:
-                pt, ci = rly.get_interval_estimates(pairs, metrics.probability_of_improvement, reps=reps,
+                pt, ci = rly.get_interval_estimates(pairs, _poi, reps=reps,
                                                     confidence_interval_size=level, random_state=_random_state(rng))
                 out["probability_of_improvement"] = {
                     k: {"value": float(np.ravel(pt[k])[0]), "ci": [float(np.ravel(ci[k])[0]), float(np.ravel(ci[k])[1])],

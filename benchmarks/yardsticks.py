@@ -1,7 +1,7 @@
 """Yardsticks of issue 12: passive / classic laws / clipped_lqr / mpc / non-causal bound, per terrain.
 
     python benchmarks/yardsticks.py [--axle front,both] [--episodes 4] [--seed0 10000]
-        [--horizon 10] [--bound-seconds 60] [--episode-s 30] [--json PATH]
+        [--horizon 3] [--bound-seconds 60] [--episode-s 30] [--json PATH]
 
 Units: A(8) in m/s^2 (4 h exposure), changes in %, gap closed as a fraction, times in s.
 
@@ -41,15 +41,16 @@ def _a8(res) -> list:
     return [e["A8"] for e in res["episodes"]]
 
 
-def run_axle(axle: str, seeds: list, horizon: int, bound_seconds: float, episode_s: float, log=print) -> dict:
+def run_axle(axle: str, seeds: list, horizon: int | None, bound_seconds: float, episode_s: float, log=print) -> dict:
     import gymnasium as gym
 
     import torsioride_env  # noqa: F401
     from agents import bound as B
     from agents.controllers import make_controller
     from agents.evaluation import run_episodes, with_time_limit
-    from agents.mpc import SemiActiveMPC
+    from agents.mpc import HORIZON, SemiActiveMPC
 
+    horizon = HORIZON if horizon is None else int(horizon)
     kw = with_time_limit(dict(axle=axle, obs_mode="state", episode_s=episode_s))
     env = gym.make("TorsioRide-v0", **kw)
     per, secs = {}, {}
@@ -113,7 +114,7 @@ def main(argv=None):
     ap.add_argument("--axle", default="front,both")
     ap.add_argument("--episodes", type=int, default=4)
     ap.add_argument("--seed0", type=int, default=10000)
-    ap.add_argument("--horizon", type=int, default=10)
+    ap.add_argument("--horizon", type=int, default=None, help="MPC horizon (default agents.mpc.HORIZON)")
     ap.add_argument("--bound-seconds", type=float, default=60.0, help="L-BFGS-B time per start and terrain")
     ap.add_argument("--episode-s", type=float, default=30.0)
     ap.add_argument("--json", default=None)
