@@ -58,7 +58,7 @@ COMFORT_WEIGHTS = (1.96, 1.96, 1.0)
 #: ISO 2631-1 daily exposure of the environment's A(8), h
 EXPOSURE_H = 4.0
 #: internal steps advanced between two checks of the tire forces (forward)
-LIFT_CHUNK = 40
+LIFT_CHUNK = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,7 +206,8 @@ def forward(P: BoundProblem, ct: np.ndarray, keep: bool = False) -> dict:
     Xa = np.empty((T + 1, ns))
     S = np.empty((T, nb))
     Xa[0] = P.x0
-    Phi, gw, M1, U = P.d.Phi, P.gw, mats["M1"], mats["U"]
+    Phi, gw, M1, U = P.d.Phi, P.gw, list(mats["M1"]), list(mats["U"])
+    ksl = ks.tolist()
     Ctf = P.d.tire_force_x
     lifted = {}
     i0 = 0
@@ -214,10 +215,13 @@ def forward(P: BoundProblem, ct: np.ndarray, keep: bool = False) -> dict:
         i1 = min(T, i0 + LIFT_CHUNK)
         x = Xa[i0]
         for i in range(i0, i1):
-            k = ks[i]
-            s = M1[k] @ x[:nm] + c[i]
+            k = ksl[i]
+            s = M1[k] @ x[:nm]
+            s += c[i]
             S[i] = s
-            x = Phi @ x + gw[i] + U[k] @ s
+            x = Phi @ x
+            x += gw[i]
+            x += U[k] @ s
             Xa[i + 1] = x
         F = Xa[i0:i1] @ Ctf.T + P.Fw[i0:i1]
         bad = np.nonzero((F < 0.0).any(axis=1))[0]
@@ -251,13 +255,14 @@ def gradient(P: BoundProblem, fw: dict) -> np.ndarray:
     T = K * n_sub
     gx = (2.0 / K) * ((X @ P.Cw.T) * P.wts) @ P.Cw  # dJ/dx at each control instant (K, ns)
     Lam = np.empty((T, ns))  # Lam[i] = dJ/dx_{i+1}
-    PhiT, M1, U = np.ascontiguousarray(P.d.Phi.T), mats["M1"], mats["U"]
+    PhiT, M1, U = np.ascontiguousarray(P.d.Phi.T), list(mats["M1"]), list(mats["U"])
+    ksl = ks.tolist()
     lam = np.zeros(ns)
     for i in range(T - 1, -1, -1):
         if (i + 1) % n_sub == 0:
             lam = lam + gx[(i + 1) // n_sub - 1]
         Lam[i] = lam
-        k = ks[i]
+        k = ksl[i]
         w = lam @ U[k]
         lam_new = PhiT @ lam
         lam_new[:nm] += w @ M1[k]
