@@ -236,7 +236,7 @@ def forward(P: BoundProblem, ct: np.ndarray, keep: bool = False) -> dict:
         raise FloatingPointError("bound: the schedule produced a non-finite state")
     aw = X @ P.Cw.T
     J = float(np.mean(aw * aw @ P.wts))
-    out = dict(J=J, A8=P.a8_factor * np.sqrt(J), a_w=aw, lift_steps=len(lifted))
+    out = dict(J=J, A8=float(P.a8_factor * np.sqrt(J)), a_w=aw, lift_steps=len(lifted))
     if keep:
         out.update(X=X, S=S, lifted=lifted, dC=dC, mats=mats, ks=ks)
     return out
@@ -340,14 +340,14 @@ def solve_bound(P: BoundProblem, starts: dict | None = None, maxiter: int = 400,
         a8_start = forward(P, np.clip(ct0, P.ct_min, P.ct_max))["A8"]
         ct, info = _run_lbfgs(P, ct0, maxiter, time_limit, ftol)
         fw = forward(P, ct)
-        report[name] = {"A8_start": a8_start, "A8": fw["A8"], **info}
+        report[name] = {"A8_start": float(a8_start), "A8": float(fw["A8"]), **info}
         if progress is not None:
             progress(f"  bound start {name:<14} A8 {a8_start:.4f} -> {fw['A8']:.4f} m/s^2 "
                      f"({info['iterations']} it, {info['seconds']:.1f} s)")
         if best is None or fw["J"] < best[1]["J"]:
             best = (name, fw, ct)
     name, fw, ct = best
-    return BoundResult(ct=ct, A8=fw["A8"], J=fw["J"], start=name, starts=report,
+    return BoundResult(ct=ct, A8=float(fw["A8"]), J=fw["J"], start=name, starts=report,
                        seconds=time.perf_counter() - t0, lift_steps=fw["lift_steps"])
 
 
