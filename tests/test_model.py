@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from torsioride_env import simulate, spectral, terrain
-from torsioride_env.calibrate import LOAD_CHANGED
+from torsioride_env.paper.vehicle import LOAD_CHANGED
 from torsioride_env.model import COORDS, SUSPENSIONS, assemble
 from torsioride_env.params import PARAM_NAMES, load_params, param_entries
 
@@ -207,5 +207,33 @@ def test_paper_json(tmp_path):
             assert set(c) == {"unweighted", "weighted", "a_v", "A8"}
             assert set(c["weighted"]) == {"x", "y", "z", "roll", "pitch"}
         for s in ("front", "rear", "both", "none"):
-            assert all({"f_hz", "zeta", "dominant"} <= set(md) for md in doc["modes"][load][s])
+            for md in doc["modes"][load][s]:
+                assert {"f_hz", "zeta", "dominant", "energy"} <= set(md)
+                assert set(md["energy"]) == {"x", "y", "z", "roll", "pitch", "axle", "link"}
+                assert sum(md["energy"].values()) == pytest.approx(1.0, abs=1e-9)
+                assert md["dominant"] == max(md["energy"], key=md["energy"].get)
     assert set(doc["table1"]) == {"unweighted", "weighted", "a_v", "A8"}
+
+
+@pytest.mark.parametrize("s", SUSPENSIONS)
+def test_modal_frf_equals_direct_solve(s):
+    # modal superposition of the state-space model (the calibration's fast path) = per-frequency solve
+    m = assemble(load_params("loaded"), s)
+    f = np.geomspace(0.1, 80.0, 60)
+    H1, H2 = spectral.seat_frf(m, f), spectral.seat_frf_modal(m, f)
+    assert np.max(np.abs(H1 - H2)) < 1e-8 * np.max(np.abs(H1))
+
+
+def test_mode_energy_split_is_physical():
+    # kinetic-energy fractions sum to 1; a rigid vehicle ("none") has no axle/link modes of its own
+    for s in SUSPENSIONS:
+        for md in spectral.modes(assemble(load_params("unloaded"), s), 12.0):
+            assert sum(md.energy.values()) == pytest.approx(1.0)
+            assert all(v >= 0 for v in md.energy.values())
+    # the energy split is mass-weighted: doubling the sprung mass of a pure-heave vector changes nothing
+    m = assemble(load_params("unloaded"), "none")
+    v = np.zeros((m.n, 1))
+    v[2] = 1.0
+    e = spectral._energy_split(m, m.T @ v)
+    total = m.params.m_s + m.params.m_uf + m.params.m_ur + 2 * m.params.m_lf + 2 * m.params.m_lr
+    assert e[2, 0] == pytest.approx(m.params.m_s / total)

@@ -187,6 +187,37 @@ def test_enveloping_filter_in_psd():
     assert spatial_psd(spec1, [2.0])[0] == pytest.approx(0.0, abs=1e-20)
 
 
+def test_point_contact_default_and_enveloping_zero_guard():
+    # default: point-contact tires, the PSD is the bare power law
+    spec = TerrainSpec()
+    n = np.array([0.5, 1.0, 4.0])
+    np.testing.assert_allclose(spatial_psd(spec, n), spec.alpha * n ** (-spec.beta))
+    v = kmh_to_ms(5.0)
+    f = np.array([1.0, 2.0])
+    # a contact length whose first zero v / L lies below 5 Hz at the speed in use is refused
+    bad = TerrainSpec(contact_length=0.58)  # zero at 2.4 Hz at 5 km/h
+    with pytest.raises(ValueError, match="below 5 Hz"):
+        input_csd(bad, f, v, WHEELBASE)
+    with pytest.raises(ValueError, match="below 5 Hz"):
+        synthesize(bad, v, 2.0, 1e-3, WHEELBASE, np.random.default_rng(0))
+    # ... but accepted at a speed that moves the zero above 5 Hz (0.58 m at 15 km/h: 7.2 Hz)
+    input_csd(bad, f, kmh_to_ms(15.0), WHEELBASE)
+    with pytest.raises(ValueError, match="coherence_exponent"):
+        TerrainSpec(coherence_exponent=0.1)
+
+
+@pytest.mark.parametrize("p", [1.0, 2.0, 3.5])
+def test_coherency_exponent(p):
+    spec = TerrainSpec(coherence_exponent=p)
+    nc = spec.coherence_cutoff_n
+    assert coherency(spec, [nc])[0] == pytest.approx(0.5)
+    # high-frequency asymptote (n_c / n)^p
+    n = 1e4 * nc
+    assert coherency(spec, [n])[0] == pytest.approx((nc / n) ** p, rel=1e-3)
+    m = input_csd(spec, np.array([2.0 * kmh_to_ms(5.0) * nc]), kmh_to_ms(5.0), WHEELBASE)[0]
+    assert np.real(m[0, 1] / m[0, 0]) == pytest.approx(1 / (1 + 2.0**p))
+
+
 def test_coherency_model():
     spec = TerrainSpec()
     nc = spec.coherence_cutoff_n
@@ -204,7 +235,7 @@ def test_coherency_model():
 
 
 def test_input_csd_structure():
-    spec = TerrainSpec(contact_length=0.3)
+    spec = TerrainSpec(contact_length=0.25, coherence_exponent=3.0)
     v = kmh_to_ms(5.0)
     f = np.linspace(0.0, 60.0, 1201)
     m = input_csd(spec, f, v, WHEELBASE)
@@ -316,7 +347,7 @@ def test_enveloping_is_moving_average():
     # moving average (over the contact length) of the un-enveloped one
     v = kmh_to_ms(5.0)
     dt = 1e-3
-    m = 288  # samples in the averaging window -> L = v * m * dt = 0.4 m
+    m = 180  # samples in the averaging window -> L = v * m * dt = 0.25 m (first zero 5.6 Hz)
     length = v * m * dt
     base = TerrainSpec(n_max=10.0)
     env = TerrainSpec(n_max=10.0, contact_length=length)

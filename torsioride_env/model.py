@@ -303,57 +303,86 @@ class RideModel:
         return self.seat_map @ qdd
 
 
-def assemble(p: VehicleParams, suspension: str = "both") -> RideModel:
-    """Assemble M, C, K and the input/output maps for a suspension set-up."""
-    T = constraint_transform(p, suspension)
+@dataclass(frozen=True, eq=False)
+class FullModel:
+    """The 23-DoF matrices of one parameter set before the constraint of unsuspended axles
+    (:func:`assemble_full`); :func:`reduce_model` applies a suspension set-up."""
+
+    params: VehicleParams
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    Bk: np.ndarray
+    Bc: np.ndarray
+    Gt: np.ndarray
+    Jt: np.ndarray
+    Jz: np.ndarray
+    Jx: np.ndarray
+    Jy: np.ndarray
+    ct_bar: np.ndarray
+    k_tire_z: np.ndarray
+    c_tire_z: np.ndarray
+    seat_map: np.ndarray
+    damper_elements: tuple
+
+
+def assemble_full(p: VehicleParams) -> FullModel:
+    """M, C, K and the input/output maps of the full 23-DoF model (all axles suspended)."""
     maps = _body_maps(p)
     M = np.zeros((N_FULL, N_FULL))
     for S, m6 in maps.values():
         M += S.T @ np.diag(m6) @ S
-    K = np.zeros((N_FULL, N_FULL))
-    C = np.zeros((N_FULL, N_FULL))
-    Bk = np.zeros((N_FULL, 4))
-    Bc = np.zeros((N_FULL, 4))
-    Gt = np.zeros((N_FULL, 8))
-    Jt = np.zeros((8, N_FULL))
-    Jz = np.zeros((4, N_FULL))
-    Jx = np.zeros((4, N_FULL))
-    Jy = np.zeros((4, N_FULL))
-    ct_bar = np.zeros(8)
-    kz = np.zeros(4)
-    cz = np.zeros(4)
     els = elements(p)
-    for e in els:
-        K += e.k * np.outer(e.J, e.J)
-        C += e.c * np.outer(e.J, e.J)
-        if e.kind == "tire_z":
-            Bk[:, e.index] = e.k * e.J
-            Bc[:, e.index] = e.c * e.J
-            Jz[e.index] = e.J
-            kz[e.index], cz[e.index] = e.k, e.c
-        elif e.kind == "tire_x":
-            Jx[e.index] = e.J
-        elif e.kind == "tire_y":
-            Jy[e.index] = e.J
-        elif e.kind == "bar_t":
-            Jt[e.index] = e.J
-            Gt[:, e.index] = -e.J
-            ct_bar[e.index] = e.c
-    # a bar torque tau (applied in the sense of the bar's restoring moment) contributes
-    # -J^T tau to the generalised forces, exactly as the damper moment c * (J qd) does.
-    Gl = Jz.T.copy()  # a vertical force f on tire w (upward on the axle) does work f * dz
-    g = Geometry.of(p)
-    seat = np.asarray(g.seat)
+    J = np.array([e.J for e in els])
+    k = np.array([e.k for e in els])
+    c = np.array([e.c for e in els])
+    K = (J.T * k) @ J
+    C = (J.T * c) @ J
+    kind = np.array([e.kind for e in els])
+    idx = np.array([e.index for e in els])
+
+    def rows(name: str, n: int) -> np.ndarray:
+        out = np.zeros((n, N_FULL))
+        sel = kind == name
+        out[idx[sel]] = J[sel]
+        return out
+
+    def vals(name: str, v: np.ndarray, n: int) -> np.ndarray:
+        out = np.zeros(n)
+        sel = kind == name
+        out[idx[sel]] = v[sel]
+        return out
+
+    Jz, Jt = rows("tire_z", 4), rows("bar_t", 8)
+    kz, cz = vals("tire_z", k, 4), vals("tire_z", c, 4)
     S6 = np.zeros((6, N_FULL))
     S6[:5, :5] = np.eye(5)
-    P = _point(S6, seat)
-    seat_map = np.vstack([P, S6[3], S6[4]])
+    P = _point(S6, np.asarray(Geometry.of(p).seat))
+    # a bar torque tau (applied in the sense of the bar's restoring moment) contributes
+    # -J^T tau to the generalised forces, exactly as the damper moment c * (J qd) does.
+    return FullModel(
+        params=p, M=M, C=C, K=K, Bk=Jz.T * kz, Bc=Jz.T * cz, Gt=-Jt.T, Jt=Jt, Jz=Jz,
+        Jx=rows("tire_x", 4), Jy=rows("tire_y", 4), ct_bar=vals("bar_t", c, 8), k_tire_z=kz, c_tire_z=cz,
+        seat_map=np.vstack([P, S6[3], S6[4]]), damper_elements=tuple(e for e in els if e.c > 0),
+    )
+
+
+def reduce_model(full: FullModel, suspension: str = "both") -> RideModel:
+    """The :class:`RideModel` of a suspension set-up from the full matrices (q_full = T q)."""
+    T = constraint_transform(full.params, suspension)
     Tt = T.T
     return RideModel(
-        params=p, suspension=suspension, T=T,
-        M=Tt @ M @ T, C=Tt @ C @ T, K=Tt @ K @ T,
-        Bk=Tt @ Bk, Bc=Tt @ Bc, Gt=Tt @ Gt, Gl=Tt @ Gl,
-        Jt=Jt @ T, Jz=Jz @ T, Jx=Jx @ T, Jy=Jy @ T, ct_bar=ct_bar,
-        k_tire_z=kz, c_tire_z=cz, seat_map=seat_map @ T,
-        damper_elements=tuple(e for e in els if e.c > 0),
+        params=full.params, suspension=suspension, T=T,
+        M=Tt @ full.M @ T, C=Tt @ full.C @ T, K=Tt @ full.K @ T,
+        Bk=Tt @ full.Bk, Bc=Tt @ full.Bc, Gt=Tt @ full.Gt, Gl=Tt @ full.Jz.T,  # Gl: a vertical force f
+        Jt=full.Jt @ T, Jz=full.Jz @ T, Jx=full.Jx @ T, Jy=full.Jy @ T,  # on tire w does work f dz
+        ct_bar=full.ct_bar.copy(), k_tire_z=full.k_tire_z.copy(), c_tire_z=full.c_tire_z.copy(),
+        seat_map=full.seat_map @ T, damper_elements=full.damper_elements,
     )
+
+
+def assemble(p: VehicleParams, suspension: str = "both") -> RideModel:
+    """Assemble M, C, K and the input/output maps for a suspension set-up."""
+    if suspension not in SUSPENSIONS:
+        raise ValueError(f"suspension must be one of {SUSPENSIONS}, got {suspension!r}")
+    return reduce_model(assemble_full(p), suspension)

@@ -56,6 +56,7 @@ UNITS: dict[str, str] = {
     "terrain_beta": "1",
     "terrain_contact_length": "m",
     "terrain_coherence_cutoff_n": "cycle/m",
+    "terrain_coherence_exponent": "1",  # gamma(n) = 1 / (1 + (n / n_c)^p)
     "g": "m/s^2",
 }
 
@@ -120,6 +121,7 @@ class VehicleParams:
     terrain_beta: float
     terrain_contact_length: float
     terrain_coherence_cutoff_n: float
+    terrain_coherence_exponent: float = 2.0
     g: float = 9.81
 
     def __post_init__(self) -> None:
@@ -173,6 +175,9 @@ class VehicleParams:
 
 
 PARAM_NAMES: tuple[str, ...] = tuple(f.name for f in fields(VehicleParams) if f.name != "name")
+#: parameters with a default value: a parameter file may omit them
+_DEFAULTS: dict[str, float] = {f.name: f.default for f in fields(VehicleParams)
+                               if f.name != "name" and f.default is not dataclasses.MISSING}
 
 
 @dataclass(frozen=True)
@@ -202,7 +207,7 @@ def read_param_file(path: str | Path) -> dict[str, ParamEntry]:
             raise ValueError(f"{path}: parameter {name!r} has unit {e['unit']!r}, expected {UNITS[name]!r}")
         b = e.get("bounds")
         out[name] = ParamEntry(float(e["value"]), e["unit"], e["source"], tuple(b) if b else None)
-    missing = set(PARAM_NAMES) - set(out)
+    missing = set(PARAM_NAMES) - set(out) - set(_DEFAULTS)
     if missing:
         raise ValueError(f"{path}: missing parameters {sorted(missing)}")
     return out

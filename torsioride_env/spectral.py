@@ -44,6 +44,7 @@ def terrain_spec(p: VehicleParams) -> terrain.TerrainSpec:
         beta=p.terrain_beta,
         coherence_cutoff_n=p.terrain_coherence_cutoff_n,
         contact_length=p.terrain_contact_length,
+        coherence_exponent=p.terrain_coherence_exponent,
         n_min=N_MIN,
         n_max=N_MAX,
     )
@@ -128,39 +129,75 @@ class Mode:
     f_hz: float
     zeta: float
     dominant: str
-    energy: dict  # kinetic-energy fraction per group
+    energy: dict  # kinetic-energy fraction per group: x, y, z, roll, pitch, axle, link (sum 1)
 
 
-def modes(model: RideModel, f_max: float = 20.0) -> list[Mode]:
-    """Damped modes below ``f_max`` (Hz), sorted by frequency, with the group (sprung-mass
-    coordinate x, y, z, roll, pitch, or "axle"/"link") that holds most of the kinetic energy."""
+#: groups of the kinetic-energy split of a mode (sprung-mass coordinates, then axles, links)
+ENERGY_GROUPS = ("x", "y", "z", "roll", "pitch", "axle", "link")
+
+
+def state_eig(model: RideModel) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (2n,) and right eigenvectors (2n, 2n) of the state matrix
+    A = [[0, I], [-M^-1 K, -M^-1 C]] of the state [q, qd]."""
     n = model.n
-    Minv = np.linalg.inv(model.M)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ model.K, -Minv @ model.C]])
-    lam, V = np.linalg.eig(A)
-    out = []
-    from .model import _body_maps  # local: body kinematics for the energy split
+    MiK = np.linalg.solve(model.M, model.K)
+    MiC = np.linalg.solve(model.M, model.C)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-MiK, -MiC]])
+    return np.linalg.eig(A)
+
+
+def _energy_split(model: RideModel, v: np.ndarray) -> np.ndarray:
+    """(len(ENERGY_GROUPS), k) kinetic-energy fractions of k full-coordinate velocity vectors."""
+    from .model import _body_maps  # body kinematics
 
     maps = _body_maps(model.params)
-    for k in np.argsort(np.abs(lam)):
-        l = lam[k]
-        if l.imag <= 1e-9:
-            continue
-        wn = abs(l)
-        f = wn / (2 * np.pi)
-        if f > f_max:
-            continue
-        zeta = -l.real / wn
-        v = model.T @ V[n:, k]  # full-coordinate velocities
-        e = {}
-        S, m6 = maps["chassis"]
-        u = S @ v
-        for ax, idx in zip(SEAT_OUTPUTS, range(5)):
-            e[ax] = m6[idx] * abs(u[idx]) ** 2
-        e["axle"] = sum(float(np.sum(maps[b][1] * np.abs(maps[b][0] @ v) ** 2)) for b in ("axle_f", "axle_r"))
-        e["link"] = sum(float(np.sum(maps[f"link_{i}"][1] * np.abs(maps[f"link_{i}"][0] @ v) ** 2)) for i in range(1, 5))
-        tot = sum(e.values())
-        e = {kk: float(vv / tot) for kk, vv in e.items()}
-        out.append(Mode(float(f), float(zeta), max(e, key=e.get), e))
+    e = np.zeros((len(ENERGY_GROUPS), v.shape[1]))
+    S, m6 = maps["chassis"]
+    u = np.abs(S @ v) ** 2
+    e[:5] = m6[:5, None] * u[:5]
+    for name, (S, m6) in maps.items():
+        if name != "chassis":
+            e[5 if name.startswith("axle") else 6] += m6 @ (np.abs(S @ v) ** 2)
+    return e / e.sum(axis=0, keepdims=True)
+
+
+def modes(model: RideModel, f_max: float = 20.0, eig: tuple | None = None) -> list[Mode]:
+    """Damped modes below ``f_max`` (Hz), sorted by frequency, with the group (sprung-mass
+    coordinate x, y, z, roll, pitch, or "axle"/"link") that holds most of the kinetic energy.
+    ``eig``: the result of :func:`state_eig` if already computed."""
+    lam, V = state_eig(model) if eig is None else eig
+    wn = np.abs(lam)
+    keep = np.flatnonzero((lam.imag > 1e-9) & (wn / (2 * np.pi) <= f_max))
+    if keep.size == 0:
+        return []
+    e = _energy_split(model, model.T @ V[model.n:, keep])  # full-coordinate velocities
+    out = []
+    for c, k in enumerate(keep):
+        en = {g: float(e[i, c]) for i, g in enumerate(ENERGY_GROUPS)}
+        out.append(Mode(float(wn[k] / (2 * np.pi)), float(-lam[k].real / wn[k]), max(en, key=en.get), en))
     out.sort(key=lambda m: m.f_hz)
     return out
+
+
+def output_frf_modal(model: RideModel, out_map: np.ndarray, f_hz: np.ndarray, eig: tuple | None = None) -> np.ndarray:
+    """(F, k, 4) complex displacements out_map @ q per unit tire elevation, by modal
+    superposition of the state-space model (fast: one eigen-decomposition instead of one linear
+    solve per frequency; used by the calibration).
+
+    With x = [q, qd], A = V diag(lam) V^-1 and the input matrices b_k = [0; M^-1 Bk],
+    b_c = [0; M^-1 Bc]: X(w) = V diag(1/(i w - lam)) V^-1 (b_k + i w b_c) Z."""
+    lam, V = state_eig(model) if eig is None else eig
+    n = model.n
+    w = 2 * np.pi * np.asarray(f_hz, dtype=float)
+    Vi = np.linalg.inv(V)
+    bk = Vi[:, n:] @ np.linalg.solve(model.M, model.Bk)  # (2n, 4)
+    bc = Vi[:, n:] @ np.linalg.solve(model.M, model.Bc)
+    Cq = out_map @ V[:n]  # (k, 2n)
+    R = Cq[None] / (1j * w[:, None, None] - lam[None, None, :])  # (F, k, 2n)
+    return R @ bk + (1j * w)[:, None, None] * (R @ bc)
+
+
+def seat_frf_modal(model: RideModel, f_hz: np.ndarray, eig: tuple | None = None) -> np.ndarray:
+    """Same as :func:`seat_frf` (seat acceleration -w^2 seat_map q) by modal superposition."""
+    w = 2 * np.pi * np.asarray(f_hz, dtype=float)
+    return -(w**2)[:, None, None] * output_frf_modal(model, model.seat_map, f_hz, eig)

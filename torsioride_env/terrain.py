@@ -32,22 +32,28 @@ Spatial PSD of each track (power law, Chai, Rakheja & Shangguan)::
 with ``alpha`` in m^2/(cycles/m)^(1-beta) (so G is in m^3) and ``beta``
 dimensionless.  The band limits make the variance finite.
 
-Tire enveloping ("equivalent undeformable terrain"): the profile felt by a
-tire is the centred moving average of the true profile over the contact
+Tire model: the paper's tires are *point contacts*, so by default the profile
+felt by a tire is the terrain itself (``contact_length = 0``, H = 1).  An
+optional enveloping filter (off by default) makes the profile felt by a
+tire the centred moving average of the true profile over the contact
 length ``L``; its spatial frequency response is::
 
     H(n) = sinc(n L) = sin(pi n L) / (pi n L)     (numpy.sinc)
 
-``L = 0`` (default) disables the filter (H = 1).  The same H is used in the
-analytic spectra and in the synthesis.
+Its first zero lies at n = 1/L, i.e. f = v / L at speed v; the analytic spectra
+and the synthesis refuse a filter whose first zero lies below
+:data:`ENVELOPING_MIN_ZERO_HZ` (5 Hz) at the speed in use
+(:func:`check_enveloping`), since such a filter removes the band of the
+vehicle's bounce and pitch modes.  The same H is used in the analytic spectra
+and in the synthesis.
 
 Left/right coherence.  The two tracks have the same PSD and a real, smooth
 coherency (normalised real cross-spectrum)::
 
-    gamma(n) = 1 / (1 + (n / n_c)**2)
+    gamma(n) = 1 / (1 + (n / n_c)**p)
 
-which is ~1 at low n, exactly 0.5 at the cut-off ``n_c`` and -> 0 as
-``(n_c/n)**2`` above it.  The left/right cross-PSD is ``gamma(n) G(n)``
+with exponent ``p`` (``coherence_exponent``, default 2), which is ~1 at low
+n, exactly 0.5 at the cut-off ``n_c`` and -> 0 as ``(n_c/n)**p`` above it.  The left/right cross-PSD is ``gamma(n) G(n)``
 (real: no phase between the tracks).  (The magnitude-squared coherence
 ``gamma**2`` used by :func:`scipy.signal.coherence` is 0.25 at ``n_c``.)
 Coherence is a property of the terrain, so ``n_c`` is a spatial frequency
@@ -127,6 +133,8 @@ __all__ = [
     "SPEED_MIN_MS",
     "SPEED_MAX_MS",
     "DEFAULT_COHERENCE_CUTOFF_N",
+    "ENVELOPING_MIN_ZERO_HZ",
+    "check_enveloping",
     "TerrainSpec",
     "TerrainRecord",
     "kmh_to_ms",
@@ -163,6 +171,8 @@ SPEED_MAX_MS = kmh_to_ms(SPEED_MAX_KMH)  # 8.333 m/s
 
 #: 1 Hz temporal cut-off at 5 km/h, expressed as a spatial frequency.
 DEFAULT_COHERENCE_CUTOFF_N = 1.0 / kmh_to_ms(5.0)  # 0.72 cycles/m
+#: lowest admissible temporal frequency (Hz) of the first zero v / L of the enveloping filter
+ENVELOPING_MIN_ZERO_HZ = 5.0
 
 # Automatic padding of short records (see module docstring).
 _LOW_BAND_LINES = 4.0
@@ -199,8 +209,13 @@ class TerrainSpec:
         Band (cycles/m) of the roughness; G = 0 outside.  Defaults 0.01
         (100 m wavelength) and 50 (2 cm wavelength).
     contact_length : float
-        Tire contact length (m) of the enveloping moving-average filter,
-        H(n) = sinc(n * contact_length).  0.0 (default) disables it.
+        Tire contact length (m) of the optional enveloping moving-average
+        filter, H(n) = sinc(n * contact_length).  0.0 (default): point-contact
+        tires (no filter).  Its first zero ``speed / contact_length`` must lie
+        at or above 5 Hz at the speed in use (:func:`check_enveloping`).
+    coherence_exponent : float
+        Exponent p of the coherency gamma(n) = 1 / (1 + (n / n_c)^p),
+        0.5 <= p <= 8 (default 2).
     """
 
     alpha: float = 1.0e-4
@@ -209,6 +224,7 @@ class TerrainSpec:
     n_min: float = 0.01
     n_max: float = 50.0
     contact_length: float = 0.0
+    coherence_exponent: float = 2.0
 
     def __post_init__(self) -> None:
         alpha = _finite_positive("alpha", self.alpha)
@@ -232,7 +248,11 @@ class TerrainSpec:
             raise ValueError(
                 f"contact_length must be finite and >= 0, got {self.contact_length!r}"
             )
+        p_coh = _finite_positive("coherence_exponent", self.coherence_exponent)
+        if not 0.5 <= p_coh <= 8.0:
+            raise ValueError(f"coherence_exponent must be in [0.5, 8], got {self.coherence_exponent!r}")
         for name, value in (
+            ("coherence_exponent", p_coh),
             ("alpha", alpha),
             ("beta", beta),
             ("coherence_cutoff_n", nc),
@@ -328,10 +348,19 @@ def enveloping_response(spec: TerrainSpec, n) -> np.ndarray:
     return np.sinc(n * spec.contact_length)
 
 
+def check_enveloping(spec: TerrainSpec, speed: float) -> None:
+    """Raise ValueError if the enveloping filter has a zero below 5 Hz at ``speed`` (m/s)."""
+    if spec.contact_length > 0.0 and speed / spec.contact_length < ENVELOPING_MIN_ZERO_HZ:
+        raise ValueError(
+            f"enveloping filter: contact_length {spec.contact_length:g} m puts its first zero at "
+            f"{speed / spec.contact_length:.2f} Hz at {speed:g} m/s, below {ENVELOPING_MIN_ZERO_HZ:g} Hz; "
+            f"use contact_length <= {speed / ENVELOPING_MIN_ZERO_HZ:.3g} m or 0 (point contact)")
+
+
 def coherency(spec: TerrainSpec, n) -> np.ndarray:
-    """Left/right coherency gamma(n) = 1 / (1 + (n / n_c)^2), in [0, 1]."""
+    """Left/right coherency gamma(n) = 1 / (1 + (n / n_c)^p), in [0, 1]."""
     n = _as_freq(n, "n")
-    return 1.0 / (1.0 + (n / spec.coherence_cutoff_n) ** 2)
+    return 1.0 / (1.0 + (n / spec.coherence_cutoff_n) ** spec.coherence_exponent)
 
 
 def spatial_psd(spec: TerrainSpec, n) -> np.ndarray:
@@ -371,6 +400,7 @@ def input_csd(spec: TerrainSpec, f_hz, speed: float, wheelbase: float) -> np.nda
     """
     v = _check_speed(speed)
     wb = _check_wheelbase(wheelbase)
+    check_enveloping(spec, v)
     f = _as_freq(f_hz, "f_hz")
     s = spatial_psd(spec, f / v) / v
     g = coherency(spec, f / v)
@@ -416,6 +446,7 @@ def _synthesis_plan(spec: TerrainSpec, v: float, n_rec: int, dt: float, tau: flo
     power (a slice), the amplitudes of the common (coherent) and the independent part of each
     line, the rear-axle delay factors and the derivative factors; None for an empty band.
     Read-only arrays."""
+    check_enveloping(spec, v)
     period = n_rec * dt
     n_lines = n_rec // 2 + 1
     df = 1.0 / period

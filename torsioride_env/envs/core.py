@@ -32,6 +32,8 @@ switches to an LU vectorised over the batch from GJ_MIN_ROWS rows (equal to roun
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 from dataclasses import dataclass, field
 
@@ -249,9 +251,7 @@ class RideCore:
             self.spec = cfg.roughness
         else:
             s0 = terrain_spec(p)
-            self.spec = terrain.TerrainSpec(alpha=s0.alpha * cfg.roughness, beta=s0.beta,
-                                            coherence_cutoff_n=s0.coherence_cutoff_n, n_min=s0.n_min,
-                                            n_max=s0.n_max, contact_length=s0.contact_length)
+            self.spec = dataclasses.replace(s0, alpha=s0.alpha * cfg.roughness)
         self.speed = terrain.kmh_to_ms(cfg.speed_kmh)
         # internal step schedule of one control period (in units of dt, starting offsets)
         g = cfg.steps_per_control

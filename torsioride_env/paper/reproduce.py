@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import spectral
-from .calibrate import PAPER_TABLE1, PAPER_TABLE2, table_dict
-from .model import SEAT_OUTPUTS, SUSPENSIONS, assemble
-from .params import LOADS, load_params
-from .terrain import kmh_to_ms
+from .. import spectral
+from ..model import SEAT_OUTPUTS, SUSPENSIONS, assemble
+from ..params import LOADS, load_params
+from ..terrain import kmh_to_ms
+from .tables import PAPER_TABLE1, PAPER_TABLE2, table_dict
 
 SPEED_KMH = 5.0
 
@@ -35,7 +35,7 @@ def compute(speed_kmh: float = SPEED_KMH) -> dict:
         for s in SUSPENSIONS:
             m = assemble(p, s)
             t2[load][s] = spectral.ride_metrics(m, v).as_dict()
-            modes[load][s] = [{"f_hz": md.f_hz, "zeta": md.zeta, "dominant": md.dominant}
+            modes[load][s] = [{"f_hz": md.f_hz, "zeta": md.zeta, "dominant": md.dominant, "energy": md.energy}
                               for md in spectral.modes(m, 12.0)]
     return {"table2": t2, "table1": dict(t2["loaded"]["rear"]), "modes": modes,
             "config": {"speed_kmh": speed_kmh, "exposure_hours": spectral.EXPOSURE_HOURS,

@@ -1,0 +1,35 @@
+"""The identification command: seeded, resumable, writes loadable parameter files and the report."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from torsioride_env.params import load_params
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(args, cwd):
+    return subprocess.run([sys.executable, "-m", "torsioride_env.calibrate", *args], capture_output=True, text=True,
+                          timeout=300, cwd=cwd)
+
+
+def test_calibrate_cli_resumable_and_outputs(tmp_path):
+    common = ["--popsize", "2", "--segment", "1", "--workers", "1", "--polish-share", "0.0",
+              "--state", str(tmp_path / "state.npz"), "--out-dir", str(tmp_path), "--report", str(tmp_path / "rep.json")]
+    r = _run(["--budget-s", "1", *common], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "generation    1" in r.stdout and (tmp_path / "state.npz").exists()
+    r2 = _run(["--budget-s", "2", "--resume", *common], tmp_path)
+    assert r2.returncode == 0, r2.stderr
+    assert "resumed" in r2.stdout and "generation    2" in r2.stdout
+    for load in ("unloaded", "loaded"):
+        p = load_params(load, path=tmp_path / f"{load}.toml")
+        assert p.terrain_contact_length == 0.0
+    rep = json.loads((tmp_path / "rep.json").read_text())
+    assert rep["search"]["generations"] >= 2 and {"checks", "free", "modes", "exceptions"} <= set(rep)
+    md = (tmp_path / "parameters.md").read_text()
+    assert "| `KTz_f` |" in md and "Acceptance bounds" in md
+    bad = _run(["--workers", "0"], tmp_path)
+    assert bad.returncode == 2 and "--workers" in bad.stderr
