@@ -23,7 +23,7 @@ Method
    Linear model: no tire lift-off, no torque or stroke limit, no actuator lag, no sensor noise.
 2a. Terrain-aware LQR (causal, full information, no preview): the terrain is modelled per axle
    by a common and a difference mode of the two tracks, PSDs S (1 + gamma) / 2 and
-   S (1 - gamma) / 2 (S the one-track temporal PSD incl. the enveloping sinc^2, gamma the
+   S (1 - gamma) / 2 (S the one-track temporal PSD incl. the optional enveloping sinc^2, gamma the
    left/right coherency), each the output of a fitted stable minimum-phase L(s) (5 poles,
    3 zeros, log-PSD fit on a 1/3-octave running mean) driven by white noise; front and rear
    independent (the wheelbase delay, i.e. preview of the rear input, is not used).  LQR on
