@@ -230,7 +230,11 @@ def lsq(res: dict) -> float:
     return float(np.mean(np.square(x)))
 
 
-def at_bound(u: np.ndarray, tol: float = 0.005) -> list[str]:
+#: a free parameter within this share of its (search-scale) range of a bound counts as "on a bound"
+AT_BOUND_TOL = 0.01
+
+
+def at_bound(u: np.ndarray, tol: float = AT_BOUND_TOL) -> list[str]:
     """Names of free parameters within ``tol`` (share of their range) of a bound."""
     return [n for n, x in zip(vehicle.NAMES, u) if min(x, 1 - x) < tol]
 
@@ -243,8 +247,11 @@ def objective(u: np.ndarray) -> float:
     except (ValueError, np.linalg.LinAlgError):
         return 1.0e3
     cs = checks(res)
-    nb = len(at_bound(np.asarray(u)))
-    pen = sum((not c.ok) + c.hinge for c in cs) + (nb > B["max_at_bound"]) + 0.2 * nb
+    u = np.asarray(u)
+    nb = len(at_bound(u))
+    # a hinge that keeps parameters off their bounds unless the fit gains from it
+    edge = float(np.sum(np.maximum(0.0, 2 * AT_BOUND_TOL - np.minimum(u, 1 - u)) / AT_BOUND_TOL))
+    pen = sum((not c.ok) + c.hinge for c in cs) + (nb > B["max_at_bound"]) + 0.2 * edge
     val = pen + 3.0 * lsq(res)
     return float(val) if math.isfinite(val) else 1.0e3
 
@@ -259,6 +266,8 @@ def residual_vector(u: np.ndarray) -> np.ndarray:
     except (ValueError, np.linalg.LinAlgError):
         return np.full(n or 1, 10.0)
     r = [c.hinge for c in checks(res)]
+    uu = np.asarray(u)
+    r += list(0.45 * np.maximum(0.0, 2 * AT_BOUND_TOL - np.minimum(uu, 1 - uu)) / AT_BOUND_TOL)
     r += [math.sqrt(3.0 / 90) * math.log1p(d) for (*_, d) in cell_devs(res)]
     for (load, s), x in res.items():
         r += [math.sqrt(9.0 / 90) * math.log(x.A8 / PAPER_TABLE2[load][s]["A8"])]

@@ -15,7 +15,22 @@ from . import objective, vehicle
 from .tables import AXES, CONFIGS, PAPER_TABLE1, PAPER_TABLE2, table_dict
 
 #: why an identified parameter that ends on a bound may stay there (docs/parameters.md)
-AT_BOUND_REASONS: dict[str, str] = {}
+#: (evidence: each parameter moved 10 % of its search range inward, all others fixed, 17:25 run of
+#: the shipped set; see the closing note of issue 10)
+AT_BOUND_REASONS: dict[str, str] = {
+    "m_s": "the paper's levels and load effect need the heaviest plausible sprung mass: 10 % of the range lower "
+           "(11.13 t) breaks the cells bound, the median and the both-suspended load ratio.",
+    "Cz_f": "not identifiable: 10 % of its (log) range inward (1.43 kN s/m) changes no bound and the least-squares "
+            "term by < 0.1 % (the front bars' vertical damping acts in series with stiff bars, Kz_f 19 MN/m).",
+    "Kt_f": "the fit wants front torsion bars softer than the range allows: 10 % inward (19.7 kN m/rad) breaks the "
+            "cells bound, the front-suspended bounce mode (both loads) and the loaded both-suspended pitch mode.",
+    "m_ur": "a light rear axle keeps the loaded rear-suspended bounce mode above 1.65 Hz: 10 % inward (995 kg) "
+            "moves it below.",
+    "m_p": "the paper's small load effect (A(8) ratios 0.93-0.97) pulls the carried share to the smallest plausible "
+           "value: 1.82 t breaks the both-suspended load ratio and the loaded rear-suspended bounce mode.",
+    "x_p": "the same pull: a payload farther behind the rear axle (-3.66 m) lowers the loaded rear-suspended bounce "
+           "mode below 1.65 Hz.",
+}
 
 
 def _sources(free: dict) -> tuple[dict, dict, dict, dict]:
@@ -153,13 +168,20 @@ def write_parameters_md(path: Path, data_dir: Path, rep: dict) -> None:
               f"{len(vehicle.NAMES)}, {s.get('generations')} generations, {s.get('evaluations')} evaluations, "
               f"{s.get('workers')} worker(s), wall time {s.get('wall_s', 0):.0f} s ({s.get('wall_s', 0) / 60:.1f} min), "
               f"then Powell polish; objective {rep['objective']:.4f}.", ""]
+    L += ["Structural changes of issue 10 in this fit: point-contact tires (the enveloping filter off), front and",
+          "rear parameters untied (15 per axle), payload = carried share on the sprung mass + load-dependent tire",
+          "stiffness, free coherence exponent. A re-polish that kept every parameter at least 2 % of its range off",
+          "its bounds (objective hinge) pressed 9 parameters against that margin and then broke bound 1 (a fifth",
+          "Table-2 cell beyond the strict bound: unloaded front weighted x +16.4 %); the shipped set is the one",
+          "that meets bounds 1-4.", ""]
     L += _param_table(data_dir)
     L += ["", "## Free parameters of the search", "", "| name | unit | value | bounds | at bound | meaning / reason of the bounds |",
           "|---|---|---|---|---|---|"]
     for n, v in rep["free"].items():
         L.append(f"| `{n}` | {v['unit']} | {v['value']:.5g} | {v['bounds'][0]:g} .. {v['bounds'][1]:g} | "
                  f"{'**yes**' if v['at_bound'] else 'no'} | {v['note']} |")
-    L += ["", f"Identified parameters that end on a bound (within 0.5 % of the range): {', '.join(rep['at_bound']) or 'none'}."]
+    L += ["", f"Identified parameters that end on a bound (within {100 * objective.AT_BOUND_TOL:g} % of the search range): "
+          f"{', '.join(rep['at_bound']) or 'none'}."]
     for n in rep["at_bound"]:
         L.append(f"- `{n}`: {AT_BOUND_REASONS.get(n, 'no physical reason recorded: the fit pushes it there')}")
     L += ["", "## Acceptance bounds (issue 10), full frequency grid", "", "| bound | met | value |", "|---|---|---|"]
