@@ -31,6 +31,8 @@ which may round differently by CPU and BLAS kernel: equal to rounding (docs/envi
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 from dataclasses import dataclass, field
 
