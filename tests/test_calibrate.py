@@ -18,10 +18,10 @@ def _run(args, cwd):
 def test_calibrate_cli_resumable_and_outputs(tmp_path):
     common = ["--popsize", "2", "--segment", "1", "--workers", "1", "--polish-share", "0.0",
               "--state", str(tmp_path / "state.npz"), "--out-dir", str(tmp_path), "--report", str(tmp_path / "rep.json")]
-    r = _run(["--budget-s", "1", *common], tmp_path)
+    r = _run(["--budget-s", "600", "--generations", "1", *common], tmp_path)
     assert r.returncode == 0, r.stderr
     assert "generation    1" in r.stdout and (tmp_path / "state.npz").exists()
-    r2 = _run(["--budget-s", "2", "--resume", *common], tmp_path)
+    r2 = _run(["--budget-s", "600", "--generations", "2", "--resume", *common], tmp_path)
     assert r2.returncode == 0, r2.stderr
     assert "resumed" in r2.stdout and "generation    2" in r2.stdout
     for load in ("unloaded", "loaded"):

@@ -97,7 +97,7 @@ def search(a, pool, log) -> tuple[np.ndarray, float, dict]:
     polish_s = a.polish_share * a.budget_s
     mapper = pool.map if pool is not None else map
     best_u, best_f = pop[0], np.inf
-    while spent + (time.time() - t_start) < a.budget_s - polish_s:
+    while spent + (time.time() - t_start) < a.budget_s - polish_s and gen < a.generations:
         seg_t0 = time.time()
         gens = [0]
 
@@ -105,9 +105,9 @@ def search(a, pool, log) -> tuple[np.ndarray, float, dict]:
             gens[0] += 1
             el = spent + time.time() - t_start
             log(f"  generation {gen + gens[0]:4d}  best {intermediate_result.fun:9.4f}  ({el:6.0f} s of {a.budget_s:.0f})")
-            return el > a.budget_s - polish_s
+            return el > a.budget_s - polish_s or gen + gens[0] >= a.generations
 
-        r = differential_evolution(objective.objective, [(0.0, 1.0)] * n, init=pop, maxiter=a.segment,
+        r = differential_evolution(objective.objective, [(0.0, 1.0)] * n, init=pop, maxiter=min(a.segment, a.generations - gen),
                                    seed=np.random.default_rng([a.seed, gen]), workers=mapper,
                                    updating="deferred", polish=False, tol=0.0, atol=0.0,
                                    mutation=(0.5, 1.0), recombination=0.9, callback=progress)
@@ -116,7 +116,8 @@ def search(a, pool, log) -> tuple[np.ndarray, float, dict]:
             best_u, best_f = r.x, float(r.fun)
         _save_state(state_path, pop, r.population_energies, gen, spent + time.time() - t_start, a.seed, nfev)
         log(f"segment done in {time.time() - seg_t0:.0f} s: generation {gen}, best {best_f:.4f}, saved {state_path}")
-    best_u, best_f, k = polish(best_u, best_f, a.budget_s - (spent + time.time() - t_start), log)
+    left = max(0.0, min(polish_s, a.budget_s - (spent + time.time() - t_start)))
+    best_u, best_f, k = polish(best_u, best_f, left, log)
     nfev += k
     wall = spent + time.time() - t_start
     log(f"done: objective {best_f:.4f} after {gen} generations, {nfev} evaluations, {wall:.0f} s")
@@ -152,6 +153,7 @@ def parse_args(argv):
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes (default: all cores)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the initial population and the search (default 0)")
     ap.add_argument("--popsize", type=int, default=6, help="population = popsize x number of free parameters (default 6)")
+    ap.add_argument("--generations", type=int, default=10**9, help="stop after this many generations in all (default: budget only)")
     ap.add_argument("--segment", type=int, default=10, help="generations between two saved states (default 10)")
     ap.add_argument("--polish-share", type=float, default=0.15, help="share of the budget for the local polish (default 0.15)")
     ap.add_argument("--state", type=Path, default=Path("runs/calibration_state.npz"), help="resumable search state")
@@ -165,8 +167,8 @@ def parse_args(argv):
     ap.add_argument("--polish-s", type=float, default=0.0,
                     help="with --from-best: polish that point locally for this many seconds first")
     a = ap.parse_args(argv)
-    if a.budget_s <= 0 or a.workers < 1 or a.popsize < 2 or a.segment < 1 or not 0 <= a.polish_share < 1:
-        ap.error("need --budget-s > 0, --workers >= 1, --popsize >= 2, --segment >= 1, 0 <= --polish-share < 1")
+    if a.budget_s <= 0 or a.workers < 1 or a.popsize < 2 or a.segment < 1 or a.generations < 1 or not 0 <= a.polish_share < 1:
+        ap.error("need --budget-s > 0, --workers >= 1, --popsize >= 2, --segment >= 1, --generations >= 1, 0 <= --polish-share < 1")
     for p in (a.report.parent, a.state.parent):
         if not p.exists():
             ap.error(f"folder {p} does not exist")
