@@ -167,7 +167,7 @@ def write_parameters_md(path: Path, data_dir: Path, rep: dict) -> None:
         L += [f"Search: differential evolution, seed {s.get('seed')}, population {s.get('popsize')} x "
               f"{len(vehicle.NAMES)}, {s.get('generations')} generations, {s.get('evaluations')} evaluations, "
               f"{s.get('workers')} worker(s), wall time {s.get('wall_s', 0):.0f} s ({s.get('wall_s', 0) / 60:.1f} min), "
-              f"then Powell polish; objective {rep['objective']:.4f}.", ""]
+              f"then local polish (least squares + Powell); objective {rep['objective']:.4f}.", ""]
     L += ["Structural changes of issue 10 in this fit: point-contact tires (the enveloping filter off), front and",
           "rear parameters untied (15 per axle), payload = carried share on the sprung mass + load-dependent tire",
           "stiffness, free coherence exponent. A re-polish that kept every parameter at least 2 % of its range off",
