@@ -366,8 +366,10 @@ def _env_episode_internal(u) -> tuple[np.ndarray, np.ndarray]:
 def env_face(env) -> dict:
     """The public face of issue 11 (``model``, ``links``, ``ct_bounds``, ``config``) of an env,
     with the current environment's equivalents where the face is not there yet."""
-    u = env.unwrapped
-    core = getattr(u, "core", None)
+    u = getattr(env, "unwrapped", env)
+    if hasattr(u, "envs"):  # SyncVectorEnv
+        u = u.envs[0].unwrapped
+    core = getattr(u, "core", None)  # (TEMPORARY: the current env's equivalents of the face)
     model = getattr(u, "model", None) or core.model
     links = tuple(getattr(u, "links", None) or core.links)
     cb = getattr(u, "ct_bounds", None)

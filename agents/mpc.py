@@ -53,21 +53,16 @@ HORIZON = 3
 
 
 def _face(env):
-    """Public face of issue 11 (model, links, ct_bounds, config, obs_names, obs_scale), with the
-    current environment's equivalents where the face is not there yet (TEMPORARY, one place)."""
+    """The public face of the env (agents.bound.env_face, where the temporary shim lives) plus the
+    observation layout."""
+    from .bound import env_face
+
+    f = env_face(env)
     u = getattr(env, "unwrapped", env)
     if hasattr(u, "envs"):  # SyncVectorEnv
         u = u.envs[0].unwrapped
-    core = getattr(u, "core", None)
-    model = getattr(u, "model", None) or core.model
-    links = tuple(getattr(u, "links", None) or core.links)
-    cb = getattr(u, "ct_bounds", None)
-    if cb is None:
-        cb = (core.ct_min, core.ct_max)
-    elif callable(cb):
-        cb = cb()
-    return dict(model=model, links=links, lo=np.asarray(cb[0], float).copy(), hi=np.asarray(cb[1], float).copy(),
-                config=u.config, obs_names=list(u.obs_names), obs_scale=np.asarray(u.obs_scale, float))
+    return dict(model=f["model"], links=f["links"], lo=f["ct_min"], hi=f["ct_max"], config=f["config"],
+                obs_names=list(u.obs_names), obs_scale=np.asarray(u.obs_scale, float))
 
 
 class _Plan:
