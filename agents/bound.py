@@ -21,7 +21,7 @@ The dynamics are the environment's discrete model, step for step: the matrices o
 samples at each internal step's ends, the implicit mean-rate damper torque
 ``tau = dC (I - G dC)^-1 r`` with ``dC = Ct - Ct_min``, and the explicit tire lift-off force
 ``f_lift = max(-F, 0)`` from the start-of-step tire force (eq. 19 of the paper), as in
-``DiscreteRide.step`` and ``envs.core``.  The gradient is exact (an adjoint sweep through the
+``DiscreteRide.step`` and ``torsioride_env.envs`` (its core module).  The gradient is exact (an adjoint sweep through the
 same recursion; the lift-off switch is differentiated where it is smooth, i.e. almost
 everywhere) and the box is handled by L-BFGS-B (scipy).
 
@@ -54,7 +54,7 @@ from torsioride_env.model import RideModel
 from torsioride_env.simulate import DiscreteRide
 
 #: comfort weights of a_wx^2, a_wy^2, a_wz^2 (the environment's reward: 1.4^2, 1.4^2, 1)
-COMFORT_WEIGHTS = (1.96, 1.96, 1.0)
+COMFORT_WEIGHTS = iso2631.COMFORT_WEIGHTS
 #: ISO 2631-1 daily exposure of the environment's A(8), h
 EXPOSURE_H = 4.0
 #: internal steps advanced between two checks of the tire forces (forward)
@@ -352,33 +352,13 @@ def solve_bound(P: BoundProblem, starts: dict | None = None, maxiter: int = 400,
 
 
 # ---------------------------------------------------------------------------------- the environment
-def _env_episode_internal(u) -> tuple[np.ndarray, np.ndarray]:
-    """TEMPORARY SHIM - the only access to private environment state in this module.
-
-    After ``reset`` of a single TorsioRideEnv: (terrain samples of the whole record (T, 8), state
-    at the episode start (ns,)), read from ``u._st`` (row 0).  Neither is on the public face of
-    issue 11; replace this function when the environment exposes the episode's terrain and start
-    state (or regenerate the record with ``terrain.synthesize`` and the env's pre-roll)."""
-    st = u._st
-    return np.array(st.W[0]), np.array(st.x[0])
-
-
 def env_face(env) -> dict:
-    """The public face of issue 11 (``model``, ``links``, ``ct_bounds``, ``config``) of an env,
-    with the current environment's equivalents where the face is not there yet."""
+    """The public face of the environment (``model``, ``links``, ``ct_bounds``, ``config``)."""
     u = getattr(env, "unwrapped", env)
     if hasattr(u, "envs"):  # SyncVectorEnv
         u = u.envs[0].unwrapped
-    core = getattr(u, "core", None)  # (TEMPORARY: the current env's equivalents of the face)
-    model = getattr(u, "model", None) or core.model
-    links = tuple(getattr(u, "links", None) or core.links)
-    cb = getattr(u, "ct_bounds", None)
-    if cb is None:
-        cb = (core.ct_min, core.ct_max)
-    elif callable(cb):
-        cb = cb()
-    lo, hi = (np.asarray(c, float).copy() for c in cb)
-    return dict(model=model, links=links, ct_min=lo, ct_max=hi, config=u.config)
+    lo, hi = (np.asarray(c, float).copy() for c in u.ct_bounds)
+    return dict(model=u.model, links=tuple(u.links), ct_min=lo, ct_max=hi, config=u.config)
 
 
 def lag_constants(cfg) -> tuple[float, float]:
@@ -396,7 +376,7 @@ def problem_from_env(env, seed: int) -> tuple[BoundProblem, dict]:
     env.reset(seed=int(seed))
     f = env_face(env)
     cfg = f["config"]
-    W, x0 = _env_episode_internal(env.unwrapped)
+    W, x0 = env.unwrapped.simulation_inputs()
     g = cfg.steps_per_control
     k0 = cfg.preroll_steps * g
     rec = W[k0:k0 + cfg.episode_steps * g + 1]

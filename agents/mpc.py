@@ -53,7 +53,7 @@ HORIZON = 3
 
 
 def _face(env):
-    """The public face of the env (agents.bound.env_face, where the temporary shim lives) plus the
+    """The public face of the env (agents.bound.env_face) plus the
     observation layout."""
     from .bound import env_face
 

@@ -18,6 +18,7 @@ import pytest
 from scipy import signal
 
 from torsioride_env import terrain as tr
+from torsioride_env.terrain_stream import TerrainStream
 from torsioride_env.terrain import (
     FL,
     FR,
@@ -457,7 +458,7 @@ STREAM_L, STREAM_O = 4000, 3000  # 40 s blocks, 30 s cross-fade at 100 Hz (the e
 
 
 def _stream(spec, v, seconds, seed, dt=DT, L=STREAM_L, O=STREAM_O):
-    s = tr.TerrainStream(spec, v, dt, WHEELBASE, np.random.default_rng(seed), L, O)
+    s = TerrainStream(spec, v, dt, WHEELBASE, np.random.default_rng(seed), L, O)
     zs, zds, blocks = [], [], []
     n = 0
     while n < seconds / dt:

@@ -31,7 +31,6 @@ which may round differently by CPU and BLAS kernel: equal to rounding (docs/envi
 
 from __future__ import annotations
 
-import dataclasses
 
 import math
 from dataclasses import dataclass, field
@@ -42,6 +41,7 @@ from .. import iso2631, terrain
 from ..model import COORDS, SEAT_OUTPUTS, assemble
 from ..params import load_params
 from ..simulate import DiscreteRide, quasi_static_state
+from ..terrain_stream import TerrainStream
 from ..spectral import EXPOSURE_HOURS
 from .config import AXLES, DEFAULT_CT_RANGE, N_SUB_MAX, OBS_MODES, RideConfig  # noqa: F401 (re-exported)
 from .fused import PREROLL_BLOCK, FusedSteps, _Sub
@@ -67,9 +67,9 @@ HAVE_KERNEL = _damper is not None
 GJ_MIN_ROWS = 64
 #: terrain buffer per vehicle, s: a record (pre-roll + episode) up to this long is synthesised in
 #: one piece at reset; longer or unbounded episodes stream blocks of this length
-#: (terrain.TerrainStream), so the memory per vehicle does not grow with the episode length
+#: (terrain_stream.TerrainStream), so the memory per vehicle does not grow with the episode length
 TERRAIN_BLOCK_S = 40.0
-#: cross-fade between consecutive terrain blocks, s (terrain.TerrainStream)
+#: cross-fade between consecutive terrain blocks, s (terrain_stream.TerrainStream)
 TERRAIN_CROSSFADE_S = 30.0
 
 @dataclass(eq=False)
@@ -93,7 +93,7 @@ class BatchState:
     wid: bool = False  # wrow is 0, 1, .. rows - 1
     n: int = 0  # real rows (a single vehicle carries one mirrored dummy row)
     work: dict = field(default_factory=dict)  # work arrays by row count (RideCore._work)
-    streams: list = field(default_factory=list)  # terrain.TerrainStream per terrain row (None: one piece)
+    streams: list = field(default_factory=list)  # terrain_stream.TerrainStream per terrain row (None: one piece)
 
     def __getstate__(self):
         """Copies (copy.deepcopy, pickle) leave out the work arrays, whose views share memory (the
@@ -276,7 +276,7 @@ class RideCore(FusedSteps, RideTask):
                 st.streams[r] = None
                 self._load_block(st, r, rec.z, rec.zdot)
             else:
-                st.streams[r] = terrain.TerrainStream(self.spec, self.speed, cfg.dt, self.params.wheelbase, rng,
+                st.streams[r] = TerrainStream(self.spec, self.speed, cfg.dt, self.params.wheelbase, rng,
                                                       self.n_record - 1, self.n_crossfade)
                 self._load_block(st, r, *st.streams[r].next_block())
             st.seed[r] = sd

@@ -116,7 +116,7 @@ class TorsioRideEnv(RideFace, gym.Env):
     episode itself after ``episode_s / control_period`` steps (3000 = 30 s by default; no
     ``max_episode_steps`` is needed: one given to ``gym.make`` adds Gymnasium's ``TimeLimit``);
     ``episode_s=None`` means an unbounded episode.  The terrain of records longer than 40 s is
-    synthesised in 40 s blocks as the episode goes (:class:`torsioride_env.terrain.TerrainStream`),
+    synthesised in 40 s blocks as the episode goes (:class:`torsioride_env.terrain_stream.TerrainStream`),
     so the memory does not grow with the episode length.  A non-finite state raises
     ``FloatingPointError`` naming the configuration and the seed; a NaN action raises
     ``ValueError`` before the vehicle moves.  The environment can be copied (``copy.deepcopy``) and
@@ -185,6 +185,19 @@ class TorsioRideEnv(RideFace, gym.Env):
         return {"q": c.coords(st.x[0]), "ct_applied": st.c_app[0].copy(),
                 "seat_acc": np.array([self._last[i] for i in c.i_acc]),
                 "episode_time": int(st.ep[0]) * self.config.control_period}
+
+    def simulation_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """For analysis tools that replay an episode on the model (e.g. ``agents.bound``):
+        (terrain samples of the episode's record, (T, 8) at the internal step ``dt``, the
+        ``simulate.terrain_inputs`` layout; the simulation state now, ``DiscreteRide`` state
+        ``(ns,)``: right after ``reset`` the state at the episode start).  Copies.  Only for
+        records synthesised in one piece (``preroll_s + episode_s`` up to 40 s)."""
+        if self._st is None:
+            raise gym.error.ResetNeeded("call reset() first")
+        st = self._st
+        if st.streams[0] is not None:
+            raise ValueError("simulation_inputs() needs a terrain record in one piece (preroll_s + episode_s <= 40 s)")
+        return np.array(st.W[0]), np.array(st.x[0])
 
     def ct_from_unit(self, u) -> np.ndarray:
         """Damping (N m s/rad) of ``damping_link`` observation entries."""
