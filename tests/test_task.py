@@ -78,3 +78,25 @@ def test_kernel_post_matches_numpy(axle, obs_mode):
         # float32 observations: equal up to one float32 rounding of the same float64 value
         np.testing.assert_allclose(obs_k, obs_ref, rtol=2e-7, atol=1e-30)
     assert len(MET_COLUMNS) == met.shape[1]
+
+
+def test_kernel_constants_packed_by_name():
+    """act/post receive their constants by name: the kernel's layouts (ACT_LAYOUT / POST_LAYOUT,
+    written once in _damper.c) name every value; packing checks names and lengths."""
+    from torsioride_env.envs._kernel import pack_consts
+
+    _kernel()
+    core = C.RideCore(C.RideConfig(axle="front", actuator_lag=0.02))
+    np.testing.assert_array_equal(core.act_K, np.concatenate(
+        [core.a_passive, core.a_slope, core.ct_nom, core.ct_min, [core.lag_mean, core.lag_end]]))
+    names = [it.split(":")[0] for it in C._damper.POST_LAYOUT.split()]
+    assert names == ["inv_scale", "ct_min", "unit_slope", "w_comfort", "inv_nl", "a8_factor", "obs_clip"]
+    assert core.post_K[-1] == C.OBS_CLIP and len(core.post_K) == len(core.inv_scale) + 2 * core.nl + 6
+    sizes = {"nl": 2}
+    with pytest.raises(ValueError, match="missing"):
+        pack_consts("a:nl b:1", sizes, a=[1.0, 2.0])
+    with pytest.raises(ValueError, match="expected 2"):
+        pack_consts("a:nl b:1", sizes, a=[1.0], b=3.0)
+    with pytest.raises(ValueError, match="not kernel constants"):
+        pack_consts("a:nl b:1", sizes, a=[1.0, 2.0], b=3.0, c=1.0)
+    np.testing.assert_array_equal(pack_consts("a:nl b:1", sizes, b=3.0, a=[1.0, 2.0]), [1.0, 2.0, 3.0])

@@ -353,7 +353,7 @@ done:
        met = [comfort = aw0 wc0 + aw1 wc1 + aw2 wc2, rms = sqrt(acc_w / n) (10),
               a_v = sqrt((1.4 rms0)^2 + (1.4 rms1)^2 + rms2^2), A8 = a_v a8f, sqrt(acc_t / n), acc_p / n]
        obs = [clip(float32(out[:nm] inv_scale), +-oclip), clip(float32((c_app - ct_min) unit_slope - 1), +-1)]
-   K = [inv_scale (nm), ct_min (nl), unit_slope (nl), wc0, wc1, wc2, inv_nl, a8f, oclip].
+   K = POST_LAYOUT (below): [inv_scale (nm), ct_min (nl), unit_slope (nl), wc0, wc1, wc2, inv_nl, a8f, oclip].
    obs float32 (R, nm + nl); met float64 (R, 16); ep int64 (R,); the rest float64. */
 static PyObject *post(PyObject *self, PyObject *args)
 {
@@ -448,7 +448,7 @@ done:
        a = clip(action, -1, 1);  c = max((a - a_passive) a_slope + ct_nom, ct_min)
        lag (lag_end > 0): d = c_app - c;  c_phys = d lag_mean + c;  c_end = d lag_end + c
        else: c_phys = c_end = c;   c_bars = c_phys on both bars of each link;  dC = c_bars - ct_min
-   K = [a_passive, a_slope, ct_nom, ct_min (nl each), lag_mean, lag_end]; action float32 (R, nl),
+   K = ACT_LAYOUT (below): [a_passive, a_slope, ct_nom, ct_min (nl each), lag_mean, lag_end]; action float32 (R, nl),
    c_app (R, nl) read; a, c_end (R, nl), c_bars, dC (R, 2 nl) written (float64). */
 static PyObject *act(PyObject *self, PyObject *args)
 {
@@ -531,4 +531,22 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_damper",
                                     "Compiled kernels of the batched ride step (torsioride_env.envs.core).", -1,
                                     methods};
 
-PyMODINIT_FUNC PyInit__damper(void) { return PyModule_Create(&module); }
+/* The constant vectors of act and post, by name: "name:length" in the order the code above reads
+   them (length nl, nm or a number).  Exported as ACT_LAYOUT / POST_LAYOUT; RideCore packs the
+   vectors from named values with these layouts (torsioride_env.envs.core.pack_consts), so the
+   order is written here only. */
+#define ACT_LAYOUT "a_passive:nl a_slope:nl ct_nom:nl ct_min:nl lag_mean:1 lag_end:1"
+#define POST_LAYOUT "inv_scale:nm ct_min:nl unit_slope:nl w_comfort:3 inv_nl:1 a8_factor:1 obs_clip:1"
+
+PyMODINIT_FUNC PyInit__damper(void)
+{
+    PyObject *m = PyModule_Create(&module);
+    if (m == NULL)
+        return NULL;
+    if (PyModule_AddStringConstant(m, "ACT_LAYOUT", ACT_LAYOUT) < 0
+        || PyModule_AddStringConstant(m, "POST_LAYOUT", POST_LAYOUT) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}

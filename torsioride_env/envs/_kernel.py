@@ -8,6 +8,8 @@ compiled kernel (``_damper.c``), False forces the numpy path, None reads the env
 
 from __future__ import annotations
 
+import numpy as np
+
 import os
 
 #: environment variable read when ``kernel=None``
@@ -27,3 +29,24 @@ def resolve_kernel(kernel: bool | None, built: bool) -> bool:
         raise RuntimeError("the compiled damper kernel is not built (pip install -e . with a C compiler; "
                            f"{KERNEL_ENV}=0 or kernel=False selects the numpy path)")
     return bool(kernel)
+
+
+def pack_consts(layout: str, sizes: dict, **values) -> np.ndarray:
+    """The constant vector of a kernel function from named values: ``layout`` is the kernel's
+    ``"name:length ..."`` (``_damper.ACT_LAYOUT`` / ``POST_LAYOUT``; a length is a key of ``sizes``
+    or a number).  Every name must be given once, with its length (ValueError otherwise)."""
+    parts, names = [], []
+    for item in layout.split():
+        name, n = item.split(":")
+        n = sizes[n] if n in sizes else int(n)
+        if name not in values:
+            raise ValueError(f"kernel constant {name!r} missing")
+        v = np.atleast_1d(np.asarray(values[name], dtype=np.float64))
+        if v.shape != (n,):
+            raise ValueError(f"kernel constant {name!r}: expected {n} values, got shape {v.shape}")
+        parts.append(v)
+        names.append(name)
+    extra = set(values) - set(names)
+    if extra:
+        raise ValueError(f"not kernel constants of this layout: {sorted(extra)}")
+    return np.concatenate(parts)

@@ -48,12 +48,12 @@ from .fused import PREROLL_BLOCK, FusedSteps, _Sub
 from .linalg import BatchLU, dgemm_capsule, inv as _inv, solve as _solve
 from .task import (OBS_CLIP, SCALE_ACC, SCALE_ANG, SCALE_BAR_ROT, SCALE_POS, SCALE_RATE,  # noqa: F401 (re-exported)
                    SCALE_ROT_ACC, SCALE_VEL, RideTask, _da)
-from ._kernel import resolve_kernel
+from ._kernel import pack_consts, resolve_kernel
 
 try:  # the optional compiled damper kernel (setup.py; C source: _damper.c)
     from . import _damper
 
-    if not all(hasattr(_damper, f) for f in ("solve", "post", "act", "gemm_acc")):
+    if not all(hasattr(_damper, f) for f in ("solve", "post", "act", "gemm_acc", "ACT_LAYOUT", "POST_LAYOUT")):
         _damper = None  # pragma: no cover - a stale build of an older source: rebuild (pip install -e .)
 except ImportError:  # pragma: no cover - installed without a C compiler
     _damper = None
@@ -189,10 +189,14 @@ class RideCore(FusedSteps, RideTask):
         self.w_comfort = -np.array(iso2631.COMFORT_WEIGHTS) / cfg.a_ref ** 2  # (1.4^2, 1.4^2, 1) / a_ref^2
         self.a8_factor = float(iso2631.a8(1.0, EXPOSURE_HOURS))
         self.inv_nl = 1.0 / self.nl
-        self.act_K = np.concatenate([self.a_passive, self.a_slope, self.ct_nom, self.ct_min,
-                                     [self.lag_mean, self.lag_end]])
-        self.post_K = np.concatenate([self.inv_scale, self.ct_min, self.unit_slope, self.w_comfort,
-                                      [self.inv_nl, self.a8_factor, OBS_CLIP]])
+        if _damper is not None:  # the kernel's constants, packed by name in its own order
+            sizes = {"nl": self.nl, "nm": len(self.inv_scale)}
+            self.act_K = pack_consts(_damper.ACT_LAYOUT, sizes, a_passive=self.a_passive, a_slope=self.a_slope,
+                                     ct_nom=self.ct_nom, ct_min=self.ct_min, lag_mean=self.lag_mean,
+                                     lag_end=self.lag_end)
+            self.post_K = pack_consts(_damper.POST_LAYOUT, sizes, inv_scale=self.inv_scale, ct_min=self.ct_min,
+                                      unit_slope=self.unit_slope, w_comfort=self.w_comfort, inv_nl=self.inv_nl,
+                                      a8_factor=self.a8_factor, obs_clip=OBS_CLIP)
 
     def _build_terrain_layout(self):
         """The terrain block of a vehicle: the whole record in one piece when it fits in
