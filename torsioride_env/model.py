@@ -299,9 +299,6 @@ class RideModel:
         """Vertical static force of each tire on the ground (N, positive = compression)."""
         return -self.k_tire_z * (self.Jz @ self.static_deflection)
 
-    def seat_accel(self, qdd: np.ndarray) -> np.ndarray:
-        return self.seat_map @ qdd
-
 
 @dataclass(frozen=True, eq=False)
 class FullModel:

@@ -227,17 +227,6 @@ class DiscreteRide:
             y += tau @ self.Gt.T
         return y, tau, f_lift
 
-    def seat_accel(self, x, w, tau=None, f_lift=None):
-        """Raw seat accelerations (N, 5) at a sample instant."""
-        c = self.cont
-        u = np.zeros((x.shape[0], 20))
-        u[:, :8] = w
-        if tau is not None:
-            u[:, 8:16] = tau
-        if f_lift is not None:
-            u[:, 16:20] = f_lift
-        return x @ c.Ca.T + u @ c.Da.T
-
 
 def quasi_static_state(d: DiscreteRide, w0: np.ndarray) -> np.ndarray:
     """State (ns,) of the vehicle resting on the terrain at the start of a record: the static
