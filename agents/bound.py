@@ -363,12 +363,8 @@ def env_face(env) -> dict:
 
 def lag_constants(cfg) -> tuple[float, float]:
     """(weight of the previous damping in the step's mean, at the step's end) of the first-order
-    actuator (see TorsioRideEnv's Action Space)."""
-    lag, Tc = float(cfg.actuator_lag), float(cfg.control_period)
-    if lag <= 0:
-        return 0.0, 0.0
-    end = float(np.exp(-Tc / lag))
-    return lag / Tc * (1.0 - end), end
+    actuator: the environment's own (``RideConfig.lag_weights``)."""
+    return cfg.lag_weights
 
 
 def problem_from_env(env, seed: int) -> tuple[BoundProblem, dict]:

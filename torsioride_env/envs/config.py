@@ -107,6 +107,18 @@ class RideConfig:
             set_(k, _num(k, getattr(self, k), 0.0, None, allowed=" (>= 0)"))
 
     @property
+    def lag_weights(self) -> tuple[float, float]:
+        """(lag_mean, lag_end) of the first-order actuator over one control period: with
+        ``e = exp(-control_period / actuator_lag)`` the applied damping ``c(t)`` relaxes from its
+        previous value ``c0`` to the command ``c``; its mean over the period is
+        ``(c0 - c) lag_mean + c``, its end value ``(c0 - c) lag_end + c``; (0, 0) without lag."""
+        lag, Tc = self.actuator_lag, self.control_period
+        if lag <= 0:
+            return 0.0, 0.0
+        end = math.exp(-Tc / lag)
+        return (lag / Tc) * (1 - end), end
+
+    @property
     def steps_per_control(self) -> int:
         return int(round(self.control_period / self.dt))
 

@@ -178,10 +178,7 @@ class RideCore(FusedSteps, RideTask):
     def _build_constants(self):
         """Actuator lag, the affine action map and the kernel's constant vectors."""
         cfg = self.cfg
-        lag = cfg.actuator_lag
-        Tc = cfg.control_period
-        self.lag_end = math.exp(-Tc / lag) if lag > 0 else 0.0  # weight of the previous value at the end
-        self.lag_mean = (lag / Tc) * (1 - self.lag_end) if lag > 0 else 0.0  # ... averaged over the step
+        self.lag_mean, self.lag_end = cfg.lag_weights  # previous value's weight: step mean, step end
         # affine action map, exact at the nominal value (float32 passive action)
         self.a_passive = (2 * (self.ct_nom - self.ct_min) / (self.ct_max - self.ct_min) - 1).astype(np.float32)
         self.a_slope = 0.5 * (self.ct_max - self.ct_min)
