@@ -98,7 +98,8 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
                 final[i] = {"A8": float(_row(infos["A8"], i)), "a_v": float(_row(infos["a_v"], i)),
                             "weighted": _row(infos["rms_weighted"], i),
                             "unweighted": _row(infos["rms_unweighted"], i),
-                            "terminated": bool(np.asarray(term)[i])}
+                            "terminated": bool(np.asarray(term)[i]),
+                            "stop_hits": int(_row(infos["travel"], i)["stop_hits"]) if "travel" in infos else None}
             done |= ended
     finally:
         if own:
@@ -134,6 +135,11 @@ def summarise(episodes: list[dict]) -> dict:
         "travel_rms": q([e["travel_rms"] for e in episodes]),
         "travel_max": (float(max(e["travel_max"] for e in episodes))
                        if episodes[0]["travel_max"] is not None else None),
+        # bar travel (chassis-side bar of each suspended link, rad) and end-stop hits (all bars, summed)
+        "travel": {"rms_rad": q([e["travel_rms"] for e in episodes]),
+                   "peak_rad": max(e["travel_max"] for e in episodes),
+                   "stop_hits": (sum(e["stop_hits"] for e in episodes)
+                                 if all(e.get("stop_hits") is not None for e in episodes) else None)},
         "A8_per_episode": [e["A8"] for e in episodes],
         "seeds": [e["seed"] for e in episodes],
     }

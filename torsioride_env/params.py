@@ -250,3 +250,44 @@ def write_param_file(path: str | Path, values: Mapping[str, float], sources: Map
 
 def as_dict(p: VehicleParams) -> dict[str, Any]:
     return {n: getattr(p, n) for n in PARAM_NAMES}
+
+
+#: units of the end-stop entries of ``data/end_stops.toml`` (table ``[end_stops]``)
+END_STOP_UNITS: dict[str, str] = {"clearance_f": "rad", "clearance_r": "rad",
+                                  "stiffness_f": "N m/rad", "stiffness_r": "N m/rad"}
+
+
+@dataclass(frozen=True)
+class EndStopParams:
+    """End stops of the torsion bars, per axle (``f``, ``r``): free rotation either way from the
+    static position before the stop engages (``clearance``, rad) and the stop's rate beyond it
+    (``stiffness``, N m/rad).  A nonlinearity of the time-domain environment only (not part of the
+    linear model); read from ``data/end_stops.toml``, which the calibration never rewrites."""
+
+    clearance_f: float
+    clearance_r: float
+    stiffness_f: float
+    stiffness_r: float
+
+    def __post_init__(self) -> None:
+        for n in END_STOP_UNITS:
+            v = getattr(self, n)
+            if not isinstance(v, (int, float)) or not v == v or not 0 < v < float("inf"):
+                raise ValueError(f"end-stop parameter {n} must be a finite number > 0 ({END_STOP_UNITS[n]}), got {v!r}")
+
+
+def load_end_stops(path: str | Path | None = None) -> EndStopParams:
+    """The end-stop parameters (``data/end_stops.toml`` unless ``path``); units checked."""
+    path = _data_dir() / "end_stops.toml" if path is None else Path(path)
+    with open(path, "rb") as fh:
+        table = tomllib.load(fh).get("end_stops", {})
+    vals = {}
+    for name, unit in END_STOP_UNITS.items():
+        e = table.get(name)
+        if not isinstance(e, Mapping) or "value" not in e or "source" not in e or e.get("unit") != unit:
+            raise ValueError(f"{path}: end-stop entry {name!r} needs value, source and unit {unit!r}")
+        vals[name] = float(e["value"])
+    extra = set(table) - set(END_STOP_UNITS)
+    if extra:
+        raise ValueError(f"{path}: unknown end-stop entries {sorted(extra)}")
+    return EndStopParams(**vals)

@@ -92,7 +92,15 @@ def info_arrays(core: RideCore, terms: dict | None, met: dict) -> dict:
     for k in ("a_v", "A8", "damper_power", "mean_damper_power", "travel_rms", "lift_off", "episode_time",
               "bar_rot", "ct_applied", "seat_acc"):
         info[k] = met[k]
+    info["travel"] = met["travel"]
     return info
+
+
+def travel_info(st, rms, n: int) -> dict:
+    """``info["travel"]`` of the first ``n`` rows, the episode so far: ``rms_rad`` (= ``travel_rms``)
+    and ``peak_rad`` (largest |rotation| at the control instants) of the chassis-side bar of each
+    suspended link, rad; ``stop_hits``, the end-stop contacts of all suspended bars (envs/stops.py)."""
+    return {"rms_rad": rms, "peak_rad": st.trav_peak[:n].copy(), "stop_hits": st.stop_hits[:n].astype(np.int64)}
 
 
 #: named columns of the metrics of RideCore.post (the compiled kernel's ``met``, _damper.c ``post``)
@@ -113,7 +121,8 @@ def post_info(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray, n:
             "a_v": met[:n, MET["a_v"]], "A8": met[:n, MET["A8"]], "damper_power": si["power"][:n],
             "mean_damper_power": met[:n, MET["mean_damper_power"]], "travel_rms": met[:n, MET["travel_rms"]],
             "lift_off": si["lift"][:n].copy(), "episode_time": st.ep[:n] * core.cfg.control_period,
-            "bar_rot": out[:n, core.i_rotc], "ct_applied": st.c_app[:n].copy(), "seat_acc": out[:n, core.i_acc]}
+            "bar_rot": out[:n, core.i_rotc], "ct_applied": st.c_app[:n].copy(), "seat_acc": out[:n, core.i_acc],
+            "travel": travel_info(st, met[:n, MET["travel_rms"]], n)}
 
 
 def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray) -> dict:
@@ -127,7 +136,9 @@ def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray
             "a_v": m[MET["a_v"]], "A8": m[MET["A8"]], "damper_power": float(si["power"][0]),
             "mean_damper_power": m[MET["mean_damper_power"]], "travel_rms": m[MET["travel_rms"]],
             "lift_off": bool(si["lift"][0]), "episode_time": int(st.ep[0]) * core.cfg.control_period,
-            "bar_rot": o[core.i_rotc], "ct_applied": st.c_app[0].copy(), "seat_acc": o[core.i_acc]}
+            "bar_rot": o[core.i_rotc], "ct_applied": st.c_app[0].copy(), "seat_acc": o[core.i_acc],
+            "travel": {"rms_rad": m[MET["travel_rms"]], "peak_rad": float(st.trav_peak[0]),
+                       "stop_hits": int(st.stop_hits[0])}}
 
 
 def info_row(info: dict, i: int) -> dict:
@@ -135,7 +146,7 @@ def info_row(info: dict, i: int) -> dict:
     out = {}
     for k, v in info.items():
         if isinstance(v, dict):
-            out[k] = dict(zip(v, [float(x[i]) for x in v.values()]))
+            out[k] = dict(zip(v, [x[i].item() for x in v.values()]))  # (float64 -> float, int64 -> int)
         elif v.ndim == 2:
             out[k] = v[i].copy()
         else:

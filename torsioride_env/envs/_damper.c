@@ -28,6 +28,16 @@
        for Hl); Gneg (nb, nb); dC, cbars (R, nb) read; taus (R, g nb), fls (R, 4 g), power (R,),
        lift (R,) written.
 
+   End stops (optional trailing arguments s0, HS, LS, stopK, on, hits; envs/stops.py): before the
+   solve of internal step j,
+       S_ij   = Y[i, s0 + nb j : +nb] + [tau_i0 .. tau_i(j-1)] HS_j + [fl_i0 .. fl_i(j-1)] LS_j
+                                   the stop coordinates (rad: predicted mid-step bar rotation)
+       ts_ij  = k (S_ij - clip(S_ij, -c, c))   stop torques (stopK = [c (nb), k (nb)]), N m
+       r_ij  += G ts_ij;  s_ij = A_i^-1 r_ij;  tau_ij = dC_i * s_ij + ts_ij
+   and per row after the step: hits_i += number of bars engaged (ts != 0 in some internal step)
+   in this control step whose on_i entry is 0;  on_i = 1.0 where engaged, else 0.0.
+   HS (sum_j j nb, nb), LS (sum_j 4 j, nb) stacked like Ht and Fl; on (R, nb), hits (R,) updated.
+
    gemm_acc, post, act: see below.
 */
 #define PY_SSIZE_T_CLEAN
@@ -46,14 +56,22 @@ typedef struct {
     const double *Y, *Ht, *Hl, *Ft, *Fl, *Gneg, *CL;
     Py_ssize_t r0, f0, ncol;
     double inv_g;
+    /* end stops (NULL HS: none; see "End stops" below): S_j columns from s0, their corrections,
+       clearance (nb) then stiffness (nb) */
+    const double *HS, *LS, *stopK;
+    Py_ssize_t s0;
+    int stop;
 } consts;
 
 static inline __attribute__((always_inline)) int block(const int nb, const int g, const consts *K,
                                                        const double *const *y, const double *const *d,
                                                        const double *const *c, double *const *t,
-                                                       double *const *fl, double *pw, double *lf)
+                                                       double *const *fl, double *pw, double *lf,
+                                                       double eng[NB_MAX][RB])
 {
     double A[NB_MAX * NB_MAX][RB], ipiv[NB_MAX][RB], s[NB_MAX][RB], ss[NB_MAX][RB], F[4][RB];
+    double ts[NB_MAX][RB]; /* end-stop torques of the internal step */
+    const double *HS = K->HS, *LS = K->LS;
     int lifted[RB] = {0};
     const double *Gneg = K->Gneg;
     for (int p = 0; p < nb; p++)
@@ -115,6 +133,33 @@ static inline __attribute__((always_inline)) int block(const int nb, const int g
         }
         Ht += (Py_ssize_t)mt * nb;
         Hl += (Py_ssize_t)(ml + 4) * nb;
+        if (K->stop) { /* --- end stops: S_j = Y[s0 + nb j] + taus_<j HS_j + fl_<j LS_j (rad) */
+            const double *clr = K->stopK, *kst = K->stopK + nb;
+            for (int q = 0; q < nb; q++) {
+                double acc[RB];
+                for (int r = 0; r < RB; r++)
+                    acc[r] = y[r][K->s0 + nb * j + q];
+                for (int p = 0; p < mt; p++)
+                    for (int r = 0; r < RB; r++)
+                        acc[r] += t[r][p] * HS[p * nb + q];
+                for (int p = 0; p < ml; p++)
+                    for (int r = 0; r < RB; r++)
+                        acc[r] += fl[r][p] * LS[p * nb + q];
+                for (int r = 0; r < RB; r++) { /* tau_stop = k (S - clip(S, -c, c)) */
+                    const double v = acc[r], c = clr[q];
+                    const double e = v > c ? v - c : (v < -c ? v + c : 0.0);
+                    ts[q][r] = e * kst[q];
+                    if (e != 0.0)
+                        eng[q][r] = 1.0;
+                }
+            }
+            HS += (Py_ssize_t)mt * nb;
+            LS += (Py_ssize_t)ml * nb;
+            for (int q = 0; q < nb; q++) /* the damper solve sees them: r += G tau_stop = -Gneg tau_stop */
+                for (int p = 0; p < nb; p++)
+                    for (int r = 0; r < RB; r++)
+                        s[q][r] -= Gneg[q * nb + p] * ts[p][r];
+        } /* --- */
         for (int k = 0; k < nb - 1; k++) /* forward: L y = r */
             for (int p = k + 1; p < nb; p++)
                 for (int r = 0; r < RB; r++)
@@ -128,7 +173,7 @@ static inline __attribute__((always_inline)) int block(const int nb, const int g
         }
         for (int q = 0; q < nb; q++)
             for (int r = 0; r < RB; r++) {
-                t[r][mt + q] = d[r][q] * s[q][r];
+                t[r][mt + q] = d[r][q] * s[q][r] + (K->stop ? ts[q][r] : 0.0);
                 const double s2 = s[q][r] * s[q][r];
                 ss[q][r] = j ? ss[q][r] + s2 : s2;
             }
@@ -185,13 +230,14 @@ static void release(mat *m)
 
 static Py_ssize_t rows_kernel(const consts *K, const mat *Y, const mat *dC, const mat *cb, const mat *tau,
                               const mat *fls, double *power, Py_ssize_t ps, double *lift, Py_ssize_t ls,
-                              int nb, int g)
+                              int nb, int g, const mat *on, double *hits, Py_ssize_t hs)
 {
     const Py_ssize_t R = Y->rows;
     Py_ssize_t n_lift = 0;
     for (Py_ssize_t i0 = 0; i0 < R; i0 += RB) {
         const double *y[RB], *d[RB], *c[RB];
-        double *t[RB], *fl[RB], pw[RB], lf[RB];
+        double *t[RB], *fl[RB], pw[RB], lf[RB], eng[NB_MAX][RB];
+        memset(eng, 0, sizeof eng);
         int n = 0;
         for (int r = 0; r < RB; r++) {
             const Py_ssize_t i = i0 + r < R ? i0 + r : R - 1; /* the last block repeats its last row, */
@@ -203,12 +249,19 @@ static Py_ssize_t rows_kernel(const consts *K, const mat *Y, const mat *dC, cons
             fl[r] = (double *)fls->p + i * fls->ld;
         }
         if (nb == 8 && g == 2)
-            block(8, 2, K, y, d, c, t, fl, pw, lf);
+            block(8, 2, K, y, d, c, t, fl, pw, lf, eng);
         else if (nb == 4 && g == 2)
-            block(4, 2, K, y, d, c, t, fl, pw, lf);
+            block(4, 2, K, y, d, c, t, fl, pw, lf, eng);
         else
-            block(nb, g, K, y, d, c, t, fl, pw, lf);
+            block(nb, g, K, y, d, c, t, fl, pw, lf, eng);
         for (int r = 0; r < n; r++) {
+            if (K->stop) { /* end-stop hits: a bar engaged in this control step, not in the last one */
+                double *o = (double *)on->p + (i0 + r) * on->ld;
+                for (int q = 0; q < nb; q++) {
+                    hits[(i0 + r) * hs] += eng[q][r] != 0.0 && o[q] == 0.0;
+                    o[q] = eng[q][r];
+                }
+            }
             power[(i0 + r) * ps] = pw[r];
             lift[(i0 + r) * ls] = lf[r];
             if (lf[r] > 0.0) { /* the lift-off forces' share of the state and the outputs */
@@ -231,18 +284,27 @@ static Py_ssize_t rows_kernel(const consts *K, const mat *Y, const mat *dC, cons
 static PyObject *solve(PyObject *self, PyObject *args)
 {
     PyObject *oY, *oHt, *oHl, *oFt, *oFl, *oCL, *oG, *od, *oc, *ot, *ofl, *op, *olf;
-    Py_ssize_t r0, f0;
+    PyObject *oHS = NULL, *oLS = NULL, *oSK = NULL, *oon = NULL, *ohit = NULL;
+    Py_ssize_t r0, f0, s0 = -1;
     int g;
-    if (!PyArg_ParseTuple(args, "OnnOOOOOOOOOOOOi", &oY, &r0, &f0, &oHt, &oHl, &oFt, &oFl, &oCL, &oG, &od, &oc,
-                          &ot, &ofl, &op, &olf, &g))
+    if (!PyArg_ParseTuple(args, "OnnOOOOOOOOOOOOi|nOOOOO", &oY, &r0, &f0, &oHt, &oHl, &oFt, &oFl, &oCL, &oG, &od,
+                          &oc, &ot, &ofl, &op, &olf, &g, &s0, &oHS, &oLS, &oSK, &oon, &ohit))
         return NULL;
     mat Y = {0}, Ht = {0}, Hl = {0}, Ft = {0}, Fl = {0}, CL = {0}, G = {0}, d = {0}, c = {0}, t = {0},
-        fl = {0}, pw = {0}, lf = {0};
+        fl = {0}, pw = {0}, lf = {0}, HS = {0}, LS = {0}, SK = {0}, on = {0}, hit = {0};
+    const int stop = s0 >= 0;
     PyObject *res = NULL;
     if (!get_mat(oY, &Y, 1, "Y") || !get_mat(oCL, &CL, 0, "CL") || !get_mat(oHt, &Ht, 0, "Ht") || !get_mat(oHl, &Hl, 0, "Hl")
         || !get_mat(oFt, &Ft, 0, "Ft") || !get_mat(oFl, &Fl, 0, "Fl") || !get_mat(oG, &G, 0, "Gneg")
         || !get_mat(od, &d, 0, "dC") || !get_mat(oc, &c, 0, "cbars") || !get_mat(ot, &t, 1, "taus")
         || !get_mat(ofl, &fl, 1, "fls") || !get_mat(op, &pw, 1, "power") || !get_mat(olf, &lf, 1, "lift"))
+        goto done;
+    if (stop && (oHS == NULL || oLS == NULL || oSK == NULL || oon == NULL || ohit == NULL)) {
+        PyErr_SetString(PyExc_TypeError, "_damper.solve: end stops need s0, HS, LS, stopK, on and hits");
+        goto done;
+    }
+    if (stop && (!get_mat(oHS, &HS, 0, "HS") || !get_mat(oLS, &LS, 0, "LS") || !get_mat(oSK, &SK, 0, "stopK")
+                 || !get_mat(oon, &on, 1, "on") || !get_mat(ohit, &hit, 1, "hits")))
         goto done;
     const int nb = (int)G.cols;
     const Py_ssize_t R = Y.rows;
@@ -261,23 +323,30 @@ static PyObject *solve(PyObject *self, PyObject *args)
              && (g == 1 || (Ht.rows == nt && Ht.cols == nb && LD_OK(Ht, nb) && Ft.rows == nt && Ft.cols == 4
                             && LD_OK(Ft, 4) && Fl.rows == nl && Fl.cols == 4 && LD_OK(Fl, 4)))
              && Hl.rows == nl + 4 * (Py_ssize_t)g && Hl.cols == nb && LD_OK(Hl, nb)
-             && CL.rows == 4 * (Py_ssize_t)g && CL.cols == Y.cols && CL.ld == Y.cols;
+             && CL.rows == 4 * (Py_ssize_t)g && CL.cols == Y.cols && CL.ld == Y.cols
+             && (!stop || (s0 + (Py_ssize_t)g * nb <= Y.cols && (g == 1 || (HS.rows == nt && HS.cols == nb
+                           && LD_OK(HS, nb) && LS.rows == nl && LS.cols == nb && LD_OK(LS, nb)))
+                           && SK.b.ndim == 1 && SK.cols == 2 * nb && on.rows == R && on.cols == nb
+                           && hit.b.ndim == 1 && hit.cols == R));
 #undef LD_OK
     if (!ok) {
         PyErr_Format(PyExc_ValueError, "_damper.solve: inconsistent shapes (rows %zd, nb %d, g %d)", R, nb, g);
         goto done;
     }
-    consts K = {Y.p, Ht.p, Hl.p, Ft.p, Fl.p, G.p, CL.p, r0, f0, Y.cols, 1.0 / (double)g};
+    consts K = {Y.p, Ht.p, Hl.p, Ft.p, Fl.p, G.p, CL.p, r0, f0, Y.cols, 1.0 / (double)g, HS.p, LS.p, SK.p, s0, stop};
+    const Py_ssize_t hs = stop ? hit.b.strides[0] / (Py_ssize_t)sizeof(double) : 0;
     const Py_ssize_t ps = pw.b.strides[0] / (Py_ssize_t)sizeof(double);
     const Py_ssize_t ls = lf.b.strides[0] / (Py_ssize_t)sizeof(double);
     Py_ssize_t n_lift;
     Py_BEGIN_ALLOW_THREADS
-    n_lift = rows_kernel(&K, &Y, &d, &c, &t, &fl, (double *)pw.p, ps, (double *)lf.p, ls, nb, g);
+    n_lift = rows_kernel(&K, &Y, &d, &c, &t, &fl, (double *)pw.p, ps, (double *)lf.p, ls, nb, g, &on,
+                         (double *)hit.p, hs);
     Py_END_ALLOW_THREADS
     res = PyLong_FromSsize_t(n_lift);
 done:
     release(&Y); release(&Ht); release(&Hl); release(&Ft); release(&Fl); release(&CL); release(&G); release(&d);
-    release(&c); release(&t); release(&fl); release(&pw); release(&lf);
+    release(&c); release(&t); release(&fl); release(&pw); release(&lf); release(&HS); release(&LS); release(&SK);
+    release(&on); release(&hit);
     return res;
 }
 
@@ -544,6 +613,7 @@ PyMODINIT_FUNC PyInit__damper(void)
     if (m == NULL)
         return NULL;
     if (PyModule_AddStringConstant(m, "ACT_LAYOUT", ACT_LAYOUT) < 0
+        || PyModule_AddIntConstant(m, "END_STOPS", 1) < 0 /* solve takes the end-stop arguments */
         || PyModule_AddStringConstant(m, "POST_LAYOUT", POST_LAYOUT) < 0) {
         Py_DECREF(m);
         return NULL;

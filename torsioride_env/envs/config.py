@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .. import terrain
 from ..params import LOADS
 
@@ -59,6 +61,8 @@ class RideConfig:
     w_rot: float = 0.0
     w_travel: float = 0.0
     w_rate: float = 0.0
+    end_stops: bool = True
+    stop_clearance: float | None = None
 
     def __post_init__(self):
         if self.axle not in AXLES:
@@ -105,6 +109,15 @@ class RideConfig:
         set_("a_ref", _num("a_ref", self.a_ref, 0.0, None, lo_open=True, allowed=" (> 0, m/s^2)"))
         for k in ("w_rot", "w_travel", "w_rate"):
             set_(k, _num(k, getattr(self, k), 0.0, None, allowed=" (>= 0)"))
+        # end stops of the torsion bars (envs/stops.py): on/off, and a clearance (rad) for every bar
+        if not isinstance(self.end_stops, (bool, np.bool_)):
+            raise ValueError(f"end_stops must be True or False, got {self.end_stops!r}")
+        set_("end_stops", bool(self.end_stops))
+        if self.stop_clearance is not None:
+            set_("stop_clearance", _num("stop_clearance", self.stop_clearance, 0.0, 10.0, lo_open=True,
+                                        allowed=" (rad, in (0, 10]) or None (the values of data/end_stops.toml)"))
+            if not self.end_stops:
+                raise ValueError("stop_clearance is the clearance of the end stops: it needs end_stops=True")
 
     @property
     def lag_weights(self) -> tuple[float, float]:

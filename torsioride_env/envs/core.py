@@ -45,6 +45,7 @@ from ..terrain_stream import TerrainStream
 from ..spectral import EXPOSURE_HOURS
 from .config import AXLES, DEFAULT_CT_RANGE, N_SUB_MAX, OBS_MODES, RideConfig  # noqa: F401 (re-exported)
 from .fused import PREROLL_BLOCK, FusedSteps, _Sub
+from .stops import EndStops
 from .linalg import BatchLU, dgemm_capsule, inv as _inv, solve as _solve
 from .task import (OBS_CLIP, SCALE_ACC, SCALE_ANG, SCALE_BAR_ROT, SCALE_POS, SCALE_RATE,  # noqa: F401 (re-exported)
                    SCALE_ROT_ACC, SCALE_VEL, RideTask, _da)
@@ -53,7 +54,8 @@ from ._kernel import pack_consts, resolve_kernel
 try:  # the optional compiled damper kernel (setup.py; C source: _damper.c)
     from . import _damper
 
-    if not all(hasattr(_damper, f) for f in ("solve", "post", "act", "gemm_acc", "ACT_LAYOUT", "POST_LAYOUT")):
+    if not all(hasattr(_damper, f) for f in ("solve", "post", "act", "gemm_acc", "ACT_LAYOUT", "POST_LAYOUT",
+                                             "END_STOPS")):
         _damper = None  # pragma: no cover - a stale build of an older source: rebuild (pip install -e .)
 except ImportError:  # pragma: no cover - installed without a C compiler
     _damper = None
@@ -88,6 +90,9 @@ class BatchState:
     acc_w: np.ndarray  # sums of squares of weighted (5), unweighted (5) signals
     acc_travel: np.ndarray
     acc_power: np.ndarray
+    trav_peak: np.ndarray  # episode peak |rotation| of the chassis-side bars at control instants, rad
+    stop_hits: np.ndarray  # episode end-stop hits, all suspended bars (float64 counts; envs/stops.py)
+    stop_on: np.ndarray  # (rows, nb) 1.0 where a bar's stop was engaged in the last control step
     seed: list = field(default_factory=list)
     wrow: np.ndarray | None = None  # terrain row of each state row
     wid: bool = False  # wrow is 0, 1, .. rows - 1
@@ -105,7 +110,7 @@ class BatchState:
         return d
 
 
-class RideCore(FusedSteps, RideTask):
+class RideCore(FusedSteps, RideTask, EndStops):
     """Shared matrices and the batched step of one configuration.
 
     ``kernel``: do the per-vehicle implicit damper solve with the compiled kernel
@@ -122,6 +127,7 @@ class RideCore(FusedSteps, RideTask):
         self.speed = terrain.kmh_to_ms(cfg.speed_kmh)
         self._build_damping()
         self._build_step()
+        self._build_stops()
         # output matrix at a control instant: [x, w_held, tau (nb), f_lift (4)] -> outputs
         self._build_outputs()
         self._build_fused()
@@ -213,8 +219,6 @@ class RideCore(FusedSteps, RideTask):
     def __reduce__(self):
         return (RideCore, (self.cfg, self.kernel))
 
-    # ------------------------------------------------------------------ fused control step
-    # ------------------------------------------------------------------ outputs
     # ------------------------------------------------------------------ batch construction
     def new_state(self, rows: int) -> BatchState:
         R = max(rows, 2)
@@ -224,10 +228,12 @@ class RideCore(FusedSteps, RideTask):
             kend=np.full(R, self.n_control, dtype=np.int64), streams=[None] * R,
             ep=np.zeros(R, dtype=np.int64), c_app=np.tile(self.ct_nom, (R, 1)),
             a_prev=np.tile(self.a_passive.astype(np.float64), (R, 1)), acc_w=np.zeros((R, 10)),
-            acc_travel=np.zeros(R), acc_power=np.zeros(R), seed=[None] * R,
+            acc_travel=np.zeros(R), acc_power=np.zeros(R), seed=[None] * R, trav_peak=np.zeros(R),
+            stop_hits=np.zeros(R), stop_on=np.zeros((R, self.nb)),
             wrow=np.arange(R) if rows > 1 else np.zeros(R, dtype=np.int64), wid=rows > 1, n=rows)
 
-    _ARRAYS = ("x", "k", "kend", "ep", "c_app", "a_prev", "acc_w", "acc_travel", "acc_power")
+    _ARRAYS = ("x", "k", "kend", "ep", "c_app", "a_prev", "acc_w", "acc_travel", "acc_power", "trav_peak",
+               "stop_hits", "stop_on")
 
     def gather(self, st: BatchState, rows) -> BatchState:
         rr = np.asarray(rows)
@@ -315,6 +321,7 @@ class RideCore(FusedSteps, RideTask):
         sub.acc_w[:] = 0.0
         sub.acc_travel[:] = 0.0
         sub.acc_power[:] = 0.0
+        sub.trav_peak[:] = sub.stop_hits[:] = 0.0  # (stop_on carries the pre-roll's last contact state)
         self.scatter(st, sub, rows)
         return out[:len(rows)]
 
@@ -373,7 +380,9 @@ class RideCore(FusedSteps, RideTask):
                 Z[:, :nu] = st.U[k0 % K]
             else:
                 Z[:, :nu] = st.U[st.k % K, st.wrow]
-        x, out, power, lift = self._physics(Z, dC, c_bars, wk, nxt)
+        x, out, power, lift = self._physics(Z, dC, c_bars, wk, nxt, st)
+        i0 = self.i_rotc[0]  # (the episode's peak travel: a run of columns, see task._build_observation)
+        np.maximum(st.trav_peak, np.abs(out[:, i0:i0 + self.nl]).max(axis=1), out=st.trav_peak)
         xn = xv[nxt]
         if x is not xn:  # (the step-by-step path, or the numpy path's lift-off redo, made a new array)
             np.copyto(xn, x)
@@ -408,14 +417,16 @@ class RideCore(FusedSteps, RideTask):
             self._load_block(st, tr, *stream.next_block())
         st.kend[due] += self.n_control
 
-    def _physics(self, Z, dC, c_bars, wk, nxt):
-        """The internal steps of one control period for the rows of Z = [inputs, 1, x] (pure; the
-        fused path writes its results into work array ``nxt``)."""
+    def _physics(self, Z, dC, c_bars, wk, nxt, st):
+        """The internal steps of one control period for the rows of Z = [inputs, 1, x] (the fused
+        path writes its results into work array ``nxt``; the end-stop hits into ``st``)."""
         x0 = Z[:, self.zc_x:]
         # (I - G dC)^-1 per vehicle: this control step's damper solve (in the kernel: per row, in C)
         Winv = None if self.kernel else self._implicit_inverse(dC, wk)
-        x, out, power, lift = self._advance_fused(Z, dC, c_bars, Winv, wk, nxt)
+        eng = None if (self.kernel or self.stops is None) else np.zeros(dC.shape, dtype=bool)
+        x, out, power, lift = self._advance_fused(Z, dC, c_bars, Winv, wk, nxt, st, eng)
         if lift is None:
+            self.count_hits(st, eng)
             return x, out, power, wk["no_lift"]
         if Winv is not None and lift.any():  # numpy path: vehicles with lift-off take the internal steps one by one
             rows = np.nonzero(lift)[0]
@@ -424,9 +435,12 @@ class RideCore(FusedSteps, RideTask):
                 Wr = Winv.inverse_rows(rr)
             else:  # (R, nb, nb) or one (1, nb, nb) matrix (broadcast)
                 Wr = Winv[rr] if Winv.shape[0] > 1 else Winv
-            xs, outs, ps, ls = self._advance_steps(x0[rr], self._held(Z[rr, :self.nu]), dC[rr], Wr)
+            xs, outs, ps, ls, es = self._advance_steps(x0[rr], self._held(Z[rr, :self.nu]), dC[rr], Wr)
             n = len(rows)
             x[rows], out[rows], power[rows], lift[rows] = xs[:n], outs[:n], ps[:n], ls[:n]
+            if eng is not None:
+                eng[rows] = es[:n]
+        self.count_hits(st, eng)
         return x, out, power, lift
 
     def _work(self, st: BatchState, key: int) -> dict:
@@ -486,7 +500,7 @@ class RideCore(FusedSteps, RideTask):
             A[k + 1:, k] = lk
         return BatchLU(A, 1.0 / A.reshape(nb * nb, R)[::nb + 1], self.G_neg, dC)
 
-    def _advance_fused(self, Z, dC, c_bars, Winv, wk, nxt):
+    def _advance_fused(self, Z, dC, c_bars, Winv, wk, nxt, st, eng):
         fz = self.fused
         n_sub, ns, nb = self.n_sub, self.ns, self.nb
         R = Z.shape[0]
@@ -506,7 +520,8 @@ class RideCore(FusedSteps, RideTask):
         lift = None
         if Winv is None:  # compiled kernel: torques, lift-off, mean dissipated power of every row
             power, lf = wk["power"], wk["lf"]
-            if _damper.solve(Y, ns, f0, *fz.kern, self.G_neg, dC, c_bars, taus, wk["fls"], power, lf, n_sub):
+            stop = () if self.stops is None else (fz.s0, fz.HS, fz.LS, self.stop_K, st.stop_on, st.stop_hits)
+            if _damper.solve(Y, ns, f0, *fz.kern, self.G_neg, dC, c_bars, taus, wk["fls"], power, lf, n_sub, *stop):
                 lift = lf > 0.0
             power = power.copy()
         else:
@@ -516,8 +531,11 @@ class RideCore(FusedSteps, RideTask):
                 r = Y[:, ns + nb * j:ns + nb * (j + 1)]
                 if j:
                     r = r + taus[:, :nb * j] @ Hc[j]
+                ts, r = self._stop_step(Y, taus, j, r, eng)  # end stops (envs/stops.py; None: none engaged)
                 s_ = _solve(Winv, r)  # mean bar rates of internal step j
                 np.multiply(dC, s_, out=taus[:, nb * j:nb * (j + 1)])
+                if ts is not None:
+                    taus[:, nb * j:nb * (j + 1)] += ts
                 s_ *= s_
                 if ss is None:
                     ss = s_

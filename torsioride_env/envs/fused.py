@@ -50,6 +50,13 @@ class Fused:
     CU: np.ndarray  # stacked CU[j][i] (tau_i -> F_j)
     CL: np.ndarray  # stacked CL[j][i] (fl_i -> F_j)
     CLx: np.ndarray  # fl_i -> x_g and the outputs
+    # end stops (envs/stops.py; n_stop = 0 without): the stop coordinates S_j of the internal
+    # steps in columns s0 .. s0 + n_stop of the product, their tau_i and fl_i corrections
+    s0: int = 0
+    n_stop: int = 0
+    HS: np.ndarray | None = None  # stacked HS[j][i] (kernel: tau_i -> S_j, i < j)
+    LS: np.ndarray | None = None  # stacked LS[j][i] (kernel: fl_i -> S_j, i < j)
+    HSc: list | None = None  # HSc[j]: [tau_0 .. tau_{j-1}] -> S_j correction (numpy path)
 
     @property
     def kern(self) -> tuple:
@@ -98,8 +105,14 @@ class FusedSteps:
         # (measured, N = 1024); the padding columns of the work array stay 0 and are never read
         pad = lambda M: np.ascontiguousarray(np.pad(M, ((0, 0), (0, -M.shape[1] % 8))))  # noqa: E731
         A = pad(A)
+        st = {}
+        if self.n_stop:
+            HS, LS = self._fused_stop(q)
+            st = dict(s0=q["s0"], n_stop=self.n_stop, HS=stack([m for j in range(1, n_sub) for m in HS[j]], nb),
+                      LS=stack([m for j in range(1, n_sub) for m in LS[j]], nb),
+                      HSc=[None] + [np.ascontiguousarray(np.vstack(HS[j])) for j in range(1, n_sub)])
         self.fused = Fused(A=A, Ad=np.ascontiguousarray(A[:nd]), n_dense=nd, filt=filt, Hc=Hc, C=pad(C),
-                           n_in=q["n_in"], n_out=q["n_out"],
+                           n_in=q["n_in"], n_out=q["n_out"], **st,
                            H=stack([m for j in range(1, n_sub) for m in H[j]], nb),
                            HL=stack([m for j in range(n_sub) for m in HL[j]], nb),
                            CU=stack([m for j in range(1, n_sub) for m in CU[j]], 4),
@@ -117,14 +130,16 @@ class FusedSteps:
         return dict(n_sub=n_sub, ns=ns, nb=nb, h=sb.h, Phi=Phi, Gw=sb.M[ns:ns + 8, :ns].T, U=sb.GtT.T,
                     Gl=sb.GlT.T, bro=d.bar_rot[self.bars], Ct=d.tire_force_x, Dt=d.tire_force_w, P=P, O=O,
                     Ox=O[:ns], n_in=ns + 16 * n_sub, n_out=O.shape[1],
-                    f0=ns + n_sub * nb, o0=ns + n_sub * nb + 4 * n_sub)
+                    f0=ns + n_sub * nb, o0=ns + n_sub * nb + 4 * n_sub,
+                    s0=ns + n_sub * nb + 4 * n_sub + O.shape[1])
 
     def _fused_base(self, q: dict) -> np.ndarray:
         """The tau-free part: rows [terrain samples | 1 | x0] (the work array's order), columns
-        [x_g (ns) | r_j (n_sub nb) | F_j (n_sub 4, total vertical tire forces) | out (n_out)]."""
+        [x_g (ns) | r_j (n_sub nb) | F_j (n_sub 4, total vertical tire forces) | out (n_out) | S_j
+        (n_sub nb: the stop coordinates at the start of each internal step; only with end stops)]."""
         n_sub, ns, nb, h, n_in = q["n_sub"], q["ns"], q["nb"], q["h"], q["n_in"]
         Phi, Gw, P, bro, Ct, Dt, O = q["Phi"], q["Gw"], q["P"], q["bro"], q["Ct"], q["Dt"], q["O"]
-        A = np.zeros((n_in, ns + n_sub * nb + 4 * n_sub + q["n_out"]))
+        A = np.zeros((n_in, q["s0"] + self.n_stop))
 
         def xj_rows(j):  # (n_in, ns): x_j base as a row-vector map
             B = np.zeros((n_in, ns))
@@ -150,7 +165,9 @@ class FusedSteps:
         c += 4 * n_sub
         OB = Xg @ q["Ox"]
         OB[ns + 8 * (n_sub - 1):ns + 8 * n_sub] += O[ns:ns + 8]
-        A[:, c:] = OB
+        A[:, c:q["s0"]] = OB
+        for j in range(n_sub if self.n_stop else 0):
+            A[:, q["s0"] + nb * j:q["s0"] + nb * (j + 1)] = xj_rows(j) @ self.stops.Ps.T
         # a last input row for a constant 1 (a column of the work array that is never overwritten):
         # the static tire loads, so that the F_j columns are the total vertical tire forces
         bias = np.zeros((1, A.shape[1]))
@@ -172,10 +189,10 @@ class FusedSteps:
         for i in range(n_sub):
             Xc = (P[n_sub - 1 - i] @ U).T  # (nb, ns)
             C[nb * i:nb * (i + 1), :ns] = Xc
-            C[nb * i:nb * (i + 1), o0:] = Xc @ Ox
+            C[nb * i:nb * (i + 1), o0:q["s0"]] = Xc @ Ox
             for j in range(i + 1, n_sub):
                 C[nb * i:nb * (i + 1), f0 + 4 * j:f0 + 4 * (j + 1)] = CU[j][i]
-        C[nb * (n_sub - 1):, o0:] += O[ns + 8:ns + 8 + nb]
+        C[nb * (n_sub - 1):, o0:q["s0"]] += O[ns + 8:ns + 8 + nb]
         Hc = [None] + [np.ascontiguousarray(np.vstack(H[j])) for j in range(1, n_sub)]
         return H, CU, C, Hc
 
@@ -195,15 +212,17 @@ class FusedSteps:
         for i in range(n_sub):
             Xl = (P[n_sub - 1 - i] @ Gl).T  # (4, ns)
             CLx[4 * i:4 * (i + 1), :ns] = Xl
-            CLx[4 * i:4 * (i + 1), o0:] = Xl @ Ox
-        CLx[4 * (n_sub - 1):, o0:] += O[ns + 8 + nb:]  # f_lift input of the outputs
+            CLx[4 * i:4 * (i + 1), o0:q["s0"]] = Xl @ Ox
+        CLx[4 * (n_sub - 1):, o0:q["s0"]] += O[ns + 8 + nb:]  # f_lift input of the outputs
         return HL, CL, CLx
 
     def _build_preroll(self):
         """Matrices that advance the passive vehicle (nominal Ct on every bar, exact ZOH) over B
         control steps in one product: [x0, U_k .. U_k+B-1] -> [x_B | tire forces F_i at the start
         of each internal step].  The pre-roll only has to reach a stationary state, so it may use
-        this integrator (exact for the passive linear model) instead of the damper scheme."""
+        this integrator (exact for the passive linear model) instead of the damper scheme.  With end
+        stops the product also gives the stop coordinates S_i of every internal step: a row that
+        reaches a stop takes the general path, like a row with tire lift-off."""
         self.pre = None
         if self.cfg.preroll_steps < 2:
             return
@@ -212,12 +231,15 @@ class FusedSteps:
         dn = DiscreteRide.build(self.model, self.cfg.dt, self.model.ct_bar)
         Phi, Gw, Ct, Dt = dn.Phi, dn.Gw, dn.tire_force_x, dn.tire_force_w
         mats = {}
+        Ps = None if self.stops is None else self.stops.Ps
+        nb = 0 if Ps is None else self.nb
         for B in sorted({1, PREROLL_BLOCK}):
             n_int = n_sub * B
+            s0 = ns + 4 * n_int  # stop coordinates S_i: columns s0 + nb i
             P = [np.eye(ns)]
             for _ in range(n_int):
                 P.append(Phi @ P[-1])
-            A = np.zeros((ns + 16 * S * B, ns + 4 * n_int))
+            A = np.zeros((ns + 16 * S * B, s0 + nb * n_int))
             A[:ns, :ns] = P[n_int].T
             for i in range(n_int):
                 k, j = divmod(i, n_sub)
@@ -229,10 +251,15 @@ class FusedSteps:
                 A[rn:rn + 8, c:c + 4] = Dt.T
                 for m in range(i + 1, n_int):
                     A[rh:rh + 8, ns + 4 * m:ns + 4 * m + 4] = (Ct @ P[m - 1 - i] @ Gw).T
+                if nb:
+                    A[:ns, s0 + nb * i:s0 + nb * (i + 1)] = (Ps @ P[i]).T
+                    for m in range(i + 1, n_int):
+                        A[rh:rh + 8, s0 + nb * m:s0 + nb * (m + 1)] = (Ps @ P[m - 1 - i] @ Gw).T
             mats[B] = np.ascontiguousarray(np.vstack([A[:ns]] + [self._fold(A[ns + 16 * S * k:ns + 16 * S * (k + 1)])
                                                                  for k in range(B)]))
         self.pre = mats
         self.negF0_pre = {B: -np.tile(self.F0, n_sub * B) for B in mats}
+        self.clear_pre = {B: np.tile(self.stops.clearance, n_sub * B) for B in mats} if nb else None
 
     def _fold(self, A_in: np.ndarray) -> np.ndarray:
         """Rows of a matrix acting on the held and start-of-step inputs of the internal steps of one
@@ -248,7 +275,7 @@ class FusedSteps:
 
     def _fast_preroll(self, sub: BatchState, n: int) -> np.ndarray:
         """Advance sub by n passive control steps (linear model); True for rows where a tire would
-        have lifted off (their state is then not valid)."""
+        have lifted off or a bar reached its end stop (their state is then not valid)."""
         R = sub.x.shape[0]
         ns, S = self.ns, self.n_sub
         assert (sub.k == sub.k[0]).all()  # (a fresh batch: every row at the same step)
@@ -264,7 +291,10 @@ class FusedSteps:
             Z[:, ns:] = sub.U[k0 + k:k0 + k + B][:, sub.wrow].transpose(1, 0, 2).reshape(R, -1)
             Y = Z @ A
             x = Y[:, :ns]
-            lift |= (Y[:, ns:] < self.negF0_pre[B]).any(axis=1)
+            nF = 4 * S * B
+            lift |= (Y[:, ns:ns + nF] < self.negF0_pre[B]).any(axis=1)
+            if self.clear_pre is not None:  # a row reaching an end stop: the general path too
+                lift |= (np.abs(Y[:, ns + nF:]) > self.clear_pre[B]).any(axis=1)
             k += B
         sub.x = np.ascontiguousarray(x)
         sub.k += n
@@ -273,7 +303,8 @@ class FusedSteps:
     def _advance_steps(self, x, WW, dC, Winv):
         """The internal steps one by one (the reference form of the fused step; the numpy path
         redoes vehicles with tire lift-off with it): state x (R, ns), held and start-of-step
-        inputs WW (R, 2 n_sub, 8), damping above Ct_min dC (R, nb), damper solve Winv."""
+        inputs WW (R, 2 n_sub, 8), damping above Ct_min dC (R, nb), damper solve Winv.  Returns
+        (x, out, power, lift, engaged end stops (R, nb) bool)."""
         R = x.shape[0]
         S = self.n_sub
         ns = self.ns
@@ -284,7 +315,9 @@ class FusedSteps:
         c_tot = dC + self.ct_min_bars
         sb = self.sub
         frac = 1.0 / S  # (each internal step: this fraction of the control period)
+        eng = np.zeros(dC.shape, dtype=bool)
         for j in range(S):
+            ts = None if self.stops is None else self._stop_np(x @ self.stops.Ps.T, eng)
             Z[:, :ns] = x
             wh = WW[:, j]
             Z[:, ns:ns + 8] = wh
@@ -302,10 +335,14 @@ class FusedSteps:
                 lift |= neg.any(axis=1)
             else:
                 fl = None
+            if ts is not None:  # the end-stop torques, seen by the damper solve (envs/stops.py)
+                r = r + ts @ sb.G.T
             s_ = _solve(Winv, r)
             tau = dC * s_
+            if ts is not None:
+                tau += ts
             y += tau @ sb.GtT
             power += frac * (c_tot * s_ * s_).sum(axis=1)
             x = y
         out = self._outputs(x, wh, tau, np.zeros((R, 4)) if fl is None else fl, None)
-        return x, out, power, lift
+        return x, out, power, lift, eng

@@ -183,9 +183,11 @@ class RideTask:
         rms = np.sqrt(st.acc_w / n)
         av = iso2631.vector_sum(rms[:, 0], rms[:, 1], rms[:, 2])
         R = out.shape[0]
+        travel_rms = np.sqrt(st.acc_travel / n[:, 0])
         return dict(
-            rms=rms, a_v=av, A8=iso2631.a8(av, EXPOSURE_HOURS),
-            travel_rms=np.sqrt(st.acc_travel / n[:, 0]),
+            rms=rms, a_v=av, A8=iso2631.a8(av, EXPOSURE_HOURS), travel_rms=travel_rms,
+            travel={"rms_rad": travel_rms.copy(), "peak_rad": st.trav_peak[:R].copy(),  # (_common.travel_info)
+                    "stop_hits": st.stop_hits[:R].astype(np.int64)},
             mean_damper_power=st.acc_power / n[:, 0],
             damper_power=np.zeros(R) if step_info is None else step_info["power"],
             lift_off=np.zeros(R, dtype=bool) if step_info is None else step_info["lift"],

@@ -98,7 +98,10 @@ class TorsioRideEnv(RideFace, gym.Env):
     ``info`` also carries the episode so far (control instants since the episode start):
     ``rms_weighted`` and ``rms_unweighted`` (dicts x, y, z, roll, pitch; m/s^2, rad/s^2),
     ``a_v`` and ``A8`` (4 h exposure; :mod:`torsioride_env.iso2631`), ``mean_damper_power`` (W,
-    torsional dampers of the suspended links) and ``travel_rms`` (rad, chassis-side bars), and
+    torsional dampers of the suspended links), ``travel_rms`` (rad, chassis-side bars) and ``travel``
+    (``rms_rad`` = ``travel_rms``, ``peak_rad`` the largest |rotation| of those bars at the control
+    instants, rad, and ``stop_hits`` the end-stop contacts of all suspended bars, an int: a bar's
+    stop engaged in a control step and not in the one before), and
     of this step ``damper_power`` (W), ``bar_rot`` (rad, per link), ``ct_applied`` (N m s/rad, per
     link), ``seat_acc`` (raw cabin-floor accelerations x, y, z, roll, pitch; m/s^2, rad/s^2),
     ``lift_off`` (a tire left the ground) and ``episode_time`` (s).
@@ -138,6 +141,8 @@ class TorsioRideEnv(RideFace, gym.Env):
     | ``obs_mode`` | str | ``"sensors"`` | ``"sensors"`` or ``"state"`` |
     | ``a_ref`` | float | 1.0 | reference acceleration of the reward, m/s^2 |
     | ``w_rot``, ``w_travel``, ``w_rate`` | float | 0.0 | weights of the optional reward terms |
+    | ``end_stops`` | bool | True | elastic end stops on the torsion bars (``data/end_stops.toml``; docs/model.md "End stops") |
+    | ``stop_clearance`` | float or None | None | rad: the stops' clearance for every bar; None: the data file's (0.15 rad) |
     | ``render_mode`` | str | None | ``"rgb_array"`` |
     | ``kernel`` | bool | None | True: compiled kernel, False: numpy path; None: ``TORSIORIDE_KERNEL`` (0/1), else the kernel if built |
 
@@ -150,12 +155,13 @@ class TorsioRideEnv(RideFace, gym.Env):
     def __init__(self, axle="both", load="unloaded", speed_kmh=5.0, roughness=1.0, control_period=0.01,
                  dt=0.005, episode_s=30.0, preroll_s=5.0, ct_range=DEFAULT_CT_RANGE, actuator_lag=0.015,
                  obs_mode="sensors", a_ref=1.0, w_rot=0.0, w_travel=0.0, w_rate=0.0, render_mode=None,
-                 kernel=None):
+                 kernel=None, end_stops=True, stop_clearance=None):
         self.config = RideConfig(axle=axle, load=load, speed_kmh=speed_kmh, roughness=roughness,
                                  control_period=control_period, dt=dt, episode_s=episode_s, preroll_s=preroll_s,
                                  ct_range=tuple(ct_range) if np.ndim(ct_range) == 1 else ct_range,
                                  actuator_lag=actuator_lag, obs_mode=obs_mode, a_ref=a_ref, w_rot=w_rot,
-                                 w_travel=w_travel, w_rate=w_rate)
+                                 w_travel=w_travel, w_rate=w_rate, end_stops=end_stops,
+                                 stop_clearance=stop_clearance)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
