@@ -78,6 +78,9 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
         power_sum = np.zeros(n)
         travel_sq = np.zeros(n)
         travel_max = np.zeros(n)
+        from .controllers import env_config
+        links = env_config(venv).links  # (0-1 front, 2-3 rear)
+        link_sq, link_max = np.zeros((n, len(links))), np.zeros((n, len(links)))
         steps = np.zeros(n)
         seat = [] if record_seat else None
         while not done.all():
@@ -90,6 +93,8 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
             tr = np.abs(np.asarray(infos["bar_rot"], float).reshape(n, -1))  # rad, chassis-side bars
             travel_sq[live] += np.mean(tr ** 2, axis=1)[live]
             travel_max[live] = np.maximum(travel_max[live], tr.max(axis=1)[live])
+            link_sq[live] += tr[live] ** 2
+            link_max[live] = np.maximum(link_max[live], tr[live])
             steps[live] += 1
             if record_seat:
                 seat.append(seat_signals(infos, n))
@@ -99,7 +104,9 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
                             "weighted": _row(infos["rms_weighted"], i),
                             "unweighted": _row(infos["rms_unweighted"], i),
                             "terminated": bool(np.asarray(term)[i]),
-                            "stop_hits": int(_row(infos["travel"], i)["stop_hits"]) if "travel" in infos else None}
+                            "stop_hits": int(_row(infos["travel"], i)["stop_hits"]) if "travel" in infos else None,
+                            "stop_hits_link": (np.asarray(infos["stop_hits_link"])[i].tolist()
+                                               if "stop_hits_link" in infos else None)}
             done |= ended
     finally:
         if own:
@@ -112,9 +119,38 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
         final[i]["damper_power_mean"] = float(power_sum[i] / st[i])
         final[i]["travel_rms"] = float(np.sqrt(travel_sq[i] / st[i]))
         final[i]["travel_max"] = float(travel_max[i])
+        final[i]["travel_axle"] = _per_axle(links, link_sq[i] / st[i], link_max[i], final[i].pop("stop_hits_link"))
     out = {"episodes": final}
     if record_seat and seat:
         out["seat"] = np.stack(seat, axis=1)  # (n, T, 5)
+    return out
+
+
+def _per_axle(links, ms, peak, hits) -> dict:
+    """Travel of one episode per suspended axle: mean square, peak (rad, chassis-side bars) and
+    end-stop hits (both bars of each link; None if the env does not report them)."""
+    out = {}
+    for axle, lk in (("front", (0, 1)), ("rear", (2, 3))):
+        idx = [k for k, link in enumerate(links) if link in lk]
+        if idx:
+            out[axle] = {"ms": float(np.mean(ms[idx])), "peak_rad": float(np.max(peak[idx])),
+                         "stop_hits": None if hits is None else int(sum(hits[k] for k in idx))}
+    return out
+
+
+def _travel(episodes: list[dict]) -> dict:
+    """``travel`` of a summary: rms (over the episodes, as the other rms values) and peak bar rotation
+    (rad, the chassis-side bar of each suspended link) and the end-stop hits (all suspended bars,
+    summed over the episodes), in total and per axle."""
+    def hits(vals):
+        return None if any(v is None for v in vals) else int(sum(vals))
+
+    out = {"rms_rad": float(np.sqrt(np.mean([e["travel_rms"] ** 2 for e in episodes]))),
+           "peak_rad": max(e["travel_max"] for e in episodes), "stop_hits": hits([e["stop_hits"] for e in episodes])}
+    out["per_axle"] = {ax: {"rms_rad": float(np.sqrt(np.mean([e["travel_axle"][ax]["ms"] for e in episodes]))),
+                            "peak_rad": max(e["travel_axle"][ax]["peak_rad"] for e in episodes),
+                            "stop_hits": hits([e["travel_axle"][ax]["stop_hits"] for e in episodes])}
+                       for ax in episodes[0]["travel_axle"]}
     return out
 
 
@@ -136,10 +172,7 @@ def summarise(episodes: list[dict]) -> dict:
         "travel_max": (float(max(e["travel_max"] for e in episodes))
                        if episodes[0]["travel_max"] is not None else None),
         # bar travel (chassis-side bar of each suspended link, rad) and end-stop hits (all bars, summed)
-        "travel": {"rms_rad": q([e["travel_rms"] for e in episodes]),
-                   "peak_rad": max(e["travel_max"] for e in episodes),
-                   "stop_hits": (sum(e["stop_hits"] for e in episodes)
-                                 if all(e.get("stop_hits") is not None for e in episodes) else None)},
+        "travel": _travel(episodes),
         "A8_per_episode": [e["A8"] for e in episodes],
         "seeds": [e["seed"] for e in episodes],
     }

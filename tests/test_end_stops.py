@@ -137,6 +137,7 @@ def test_travel_in_info_single_and_vector():
     vi = venv.step(venv.passive_action())[4]
     assert vi["travel"]["stop_hits"].dtype == np.int64 and vi["_travel"].all()
     assert vi["travel"]["peak_rad"][0] == info["travel"]["peak_rad"]  # vehicle 0 = the single env, seed 1
+    assert vi["stop_hits_link"].shape == (2, 4) and info["stop_hits_link"].tolist() == [0, 0, 0, 0]
 
 
 def test_travel_in_evaluation_json(tmp_path):
@@ -146,7 +147,9 @@ def test_travel_in_evaluation_json(tmp_path):
     assert main(["--axle", "rear", "--controller", "passive", "--episodes", "1", "--episode-s", "0.5",
                  "--json", str(out)]) == 0
     t = json.loads(out.read_text())["controllers"]["passive"]["travel"]
-    assert set(t) == {"rms_rad", "peak_rad", "stop_hits"} and t["stop_hits"] == 0 and 0 < t["rms_rad"] < t["peak_rad"]
+    assert set(t) == {"rms_rad", "peak_rad", "stop_hits", "per_axle"} and t["stop_hits"] == 0
+    assert 0 < t["rms_rad"] < t["peak_rad"] and list(t["per_axle"]) == ["rear"]  # (rear suspended only)
+    assert t["per_axle"]["rear"] == {"rms_rad": t["rms_rad"], "peak_rad": t["peak_rad"], "stop_hits": 0}
 
 
 def test_config_checks():

@@ -66,7 +66,7 @@ def _scales(core) -> dict:
     return dict(reward=rew, reward_comfort=rew, reward_rot=rew, reward_travel=rew, reward_rate=rew,
                 rms_weighted=acc, rms_unweighted=acc, a_v=acc, A8=acc, travel_rms=C.SCALE_BAR_ROT,
                 mean_damper_power=power, damper_power=power, bar_rot=C.SCALE_BAR_ROT, seat_acc=acc,
-                travel=C.SCALE_BAR_ROT)  # (travel: rms_rad, peak_rad; stop_hits, counts: equal)
+                travel=C.SCALE_BAR_ROT, stop_hits_link=0.0)  # (stop hits: counts, equal)
 
 
 def _close(a, b, scale, rtol=RTOL, what=""):

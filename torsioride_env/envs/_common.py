@@ -92,7 +92,7 @@ def info_arrays(core: RideCore, terms: dict | None, met: dict) -> dict:
     for k in ("a_v", "A8", "damper_power", "mean_damper_power", "travel_rms", "lift_off", "episode_time",
               "bar_rot", "ct_applied", "seat_acc"):
         info[k] = met[k]
-    info["travel"] = met["travel"]
+    info["travel"], info["stop_hits_link"] = met["travel"], met["stop_hits_link"]
     return info
 
 
@@ -100,7 +100,7 @@ def travel_info(st, rms, n: int) -> dict:
     """``info["travel"]`` of the first ``n`` rows, the episode so far: ``rms_rad`` (= ``travel_rms``)
     and ``peak_rad`` (largest |rotation| at the control instants) of the chassis-side bar of each
     suspended link, rad; ``stop_hits``, the end-stop contacts of all suspended bars (envs/stops.py)."""
-    return {"rms_rad": rms, "peak_rad": st.trav_peak[:n].copy(), "stop_hits": st.stop_hits[:n].astype(np.int64)}
+    return {"rms_rad": rms, "peak_rad": st.trav_peak[:n].copy(), "stop_hits": st.stop_hits[:n].sum(axis=1).astype(np.int64)}
 
 
 #: named columns of the metrics of RideCore.post (the compiled kernel's ``met``, _damper.c ``post``)
@@ -122,7 +122,7 @@ def post_info(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray, n:
             "mean_damper_power": met[:n, MET["mean_damper_power"]], "travel_rms": met[:n, MET["travel_rms"]],
             "lift_off": si["lift"][:n].copy(), "episode_time": st.ep[:n] * core.cfg.control_period,
             "bar_rot": out[:n, core.i_rotc], "ct_applied": st.c_app[:n].copy(), "seat_acc": out[:n, core.i_acc],
-            "travel": travel_info(st, met[:n, MET["travel_rms"]], n)}
+            "travel": travel_info(st, met[:n, MET["travel_rms"]], n), "stop_hits_link": core.stop_hits_link(st, n)}
 
 
 def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray) -> dict:
@@ -138,7 +138,7 @@ def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray
             "lift_off": bool(si["lift"][0]), "episode_time": int(st.ep[0]) * core.cfg.control_period,
             "bar_rot": o[core.i_rotc], "ct_applied": st.c_app[0].copy(), "seat_acc": o[core.i_acc],
             "travel": {"rms_rad": m[MET["travel_rms"]], "peak_rad": float(st.trav_peak[0]),
-                       "stop_hits": int(st.stop_hits[0])}}
+                       "stop_hits": int(st.stop_hits[0].sum())}, "stop_hits_link": core.stop_hits_link(st, 1)[0]}
 
 
 def info_row(info: dict, i: int) -> dict:

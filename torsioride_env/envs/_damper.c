@@ -34,9 +34,9 @@
                                    the stop coordinates (rad: predicted mid-step bar rotation)
        ts_ij  = k (S_ij - clip(S_ij, -c, c))   stop torques (stopK = [c (nb), k (nb)]), N m
        r_ij  += G ts_ij;  s_ij = A_i^-1 r_ij;  tau_ij = dC_i * s_ij + ts_ij
-   and per row after the step: hits_i += number of bars engaged (ts != 0 in some internal step)
-   in this control step whose on_i entry is 0;  on_i = 1.0 where engaged, else 0.0.
-   HS (sum_j j nb, nb), LS (sum_j 4 j, nb) stacked like Ht and Fl; on (R, nb), hits (R,) updated.
+   and per row and bar after the step: hits_ib += 1 if the bar's stop engaged (ts != 0 in some
+   internal step) in this control step and on_ib is 0;  on_ib = 1.0 where engaged, else 0.0.
+   HS (sum_j j nb, nb), LS (sum_j 4 j, nb) stacked like Ht and Fl; on, hits (R, nb) updated.
 
    gemm_acc, post, act: see below.
 */
@@ -230,7 +230,7 @@ static void release(mat *m)
 
 static Py_ssize_t rows_kernel(const consts *K, const mat *Y, const mat *dC, const mat *cb, const mat *tau,
                               const mat *fls, double *power, Py_ssize_t ps, double *lift, Py_ssize_t ls,
-                              int nb, int g, const mat *on, double *hits, Py_ssize_t hs)
+                              int nb, int g, const mat *on, const mat *hits)
 {
     const Py_ssize_t R = Y->rows;
     Py_ssize_t n_lift = 0;
@@ -256,9 +256,9 @@ static Py_ssize_t rows_kernel(const consts *K, const mat *Y, const mat *dC, cons
             block(nb, g, K, y, d, c, t, fl, pw, lf, eng);
         for (int r = 0; r < n; r++) {
             if (K->stop) { /* end-stop hits: a bar engaged in this control step, not in the last one */
-                double *o = (double *)on->p + (i0 + r) * on->ld;
+                double *o = (double *)on->p + (i0 + r) * on->ld, *h = (double *)hits->p + (i0 + r) * hits->ld;
                 for (int q = 0; q < nb; q++) {
-                    hits[(i0 + r) * hs] += eng[q][r] != 0.0 && o[q] == 0.0;
+                    h[q] += eng[q][r] != 0.0 && o[q] == 0.0;
                     o[q] = eng[q][r];
                 }
             }
@@ -327,20 +327,18 @@ static PyObject *solve(PyObject *self, PyObject *args)
              && (!stop || (s0 + (Py_ssize_t)g * nb <= Y.cols && (g == 1 || (HS.rows == nt && HS.cols == nb
                            && LD_OK(HS, nb) && LS.rows == nl && LS.cols == nb && LD_OK(LS, nb)))
                            && SK.b.ndim == 1 && SK.cols == 2 * nb && on.rows == R && on.cols == nb
-                           && hit.b.ndim == 1 && hit.cols == R));
+                           && hit.rows == R && hit.cols == nb));
 #undef LD_OK
     if (!ok) {
         PyErr_Format(PyExc_ValueError, "_damper.solve: inconsistent shapes (rows %zd, nb %d, g %d)", R, nb, g);
         goto done;
     }
     consts K = {Y.p, Ht.p, Hl.p, Ft.p, Fl.p, G.p, CL.p, r0, f0, Y.cols, 1.0 / (double)g, HS.p, LS.p, SK.p, s0, stop};
-    const Py_ssize_t hs = stop ? hit.b.strides[0] / (Py_ssize_t)sizeof(double) : 0;
     const Py_ssize_t ps = pw.b.strides[0] / (Py_ssize_t)sizeof(double);
     const Py_ssize_t ls = lf.b.strides[0] / (Py_ssize_t)sizeof(double);
     Py_ssize_t n_lift;
     Py_BEGIN_ALLOW_THREADS
-    n_lift = rows_kernel(&K, &Y, &d, &c, &t, &fl, (double *)pw.p, ps, (double *)lf.p, ls, nb, g, &on,
-                         (double *)hit.p, hs);
+    n_lift = rows_kernel(&K, &Y, &d, &c, &t, &fl, (double *)pw.p, ps, (double *)lf.p, ls, nb, g, &on, &hit);
     Py_END_ALLOW_THREADS
     res = PyLong_FromSsize_t(n_lift);
 done:

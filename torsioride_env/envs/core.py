@@ -91,7 +91,7 @@ class BatchState:
     acc_travel: np.ndarray
     acc_power: np.ndarray
     trav_peak: np.ndarray  # episode peak |rotation| of the chassis-side bars at control instants, rad
-    stop_hits: np.ndarray  # episode end-stop hits, all suspended bars (float64 counts; envs/stops.py)
+    stop_hits: np.ndarray  # (rows, nb) episode end-stop hits per bar (float64 counts; envs/stops.py)
     stop_on: np.ndarray  # (rows, nb) 1.0 where a bar's stop was engaged in the last control step
     seed: list = field(default_factory=list)
     wrow: np.ndarray | None = None  # terrain row of each state row
@@ -229,7 +229,7 @@ class RideCore(FusedSteps, RideTask, EndStops):
             ep=np.zeros(R, dtype=np.int64), c_app=np.tile(self.ct_nom, (R, 1)),
             a_prev=np.tile(self.a_passive.astype(np.float64), (R, 1)), acc_w=np.zeros((R, 10)),
             acc_travel=np.zeros(R), acc_power=np.zeros(R), seed=[None] * R, trav_peak=np.zeros(R),
-            stop_hits=np.zeros(R), stop_on=np.zeros((R, self.nb)),
+            stop_hits=np.zeros((R, self.nb)), stop_on=np.zeros((R, self.nb)),
             wrow=np.arange(R) if rows > 1 else np.zeros(R, dtype=np.int64), wid=rows > 1, n=rows)
 
     _ARRAYS = ("x", "k", "kend", "ep", "c_app", "a_prev", "acc_w", "acc_travel", "acc_power", "trav_peak",

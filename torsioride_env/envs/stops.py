@@ -89,11 +89,15 @@ class EndStops:
         ts = self._stop_np(S + taus[:, :nb * j] @ fz.HSc[j] if j else S, eng)
         return ts, (r if ts is None else r + ts @ self.sub.G.T)
 
+    def stop_hits_link(self, st, n: int) -> np.ndarray:
+        """(n, nl) int64: the episode's end-stop hits of the two bars of each suspended link."""
+        return st.stop_hits[:n].reshape(n, self.nl, 2).sum(axis=2).astype(np.int64)
+
     def count_hits(self, st, eng) -> None:
         """Episode stop hits: a bar's stop engaged in this control step and not in the previous one
         (numpy path, ``eng`` (R, nb) bool or None without end stops; the kernel counts in its solve,
         in the same way)."""
         if eng is None:
             return
-        st.stop_hits += (eng & (st.stop_on == 0.0)).sum(axis=1)
+        st.stop_hits += eng & (st.stop_on == 0.0)
         st.stop_on[:] = eng

@@ -187,7 +187,7 @@ class RideTask:
         return dict(
             rms=rms, a_v=av, A8=iso2631.a8(av, EXPOSURE_HOURS), travel_rms=travel_rms,
             travel={"rms_rad": travel_rms.copy(), "peak_rad": st.trav_peak[:R].copy(),  # (_common.travel_info)
-                    "stop_hits": st.stop_hits[:R].astype(np.int64)},
+                    "stop_hits": st.stop_hits[:R].sum(axis=1).astype(np.int64)}, stop_hits_link=self.stop_hits_link(st, R),
             mean_damper_power=st.acc_power / n[:, 0],
             damper_power=np.zeros(R) if step_info is None else step_info["power"],
             lift_off=np.zeros(R, dtype=bool) if step_info is None else step_info["lift"],
