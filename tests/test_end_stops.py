@@ -149,7 +149,8 @@ def test_travel_in_evaluation_json(tmp_path):
     t = json.loads(out.read_text())["controllers"]["passive"]["travel"]
     assert set(t) == {"rms_rad", "peak_rad", "stop_hits", "per_axle"} and t["stop_hits"] == 0
     assert 0 < t["rms_rad"] < t["peak_rad"] and list(t["per_axle"]) == ["rear"]  # (rear suspended only)
-    assert t["per_axle"]["rear"] == {"rms_rad": t["rms_rad"], "peak_rad": t["peak_rad"], "stop_hits": 0}
+    assert t["per_axle"]["rear"] == {"rms_rad": pytest.approx(t["rms_rad"], rel=1e-12), "peak_rad": t["peak_rad"],
+                                     "stop_hits": 0}
 
 
 def test_config_checks():
