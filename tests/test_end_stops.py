@@ -161,3 +161,22 @@ def test_config_checks():
     with pytest.raises(ValueError, match="stop_clearance"):
         RideConfig(stop_clearance=-0.1)
     assert RideConfig(stop_clearance=0.1) != RideConfig()  # (a different core)
+
+
+@pytest.mark.parametrize("dt", (0.005, 0.01))
+def test_stops_stable_and_unstable_ones_refused(dt, monkeypatch):
+    """With every stop engaged the internal step is linear: its spectral radius is < 1 for the data
+    file's stops (every set-up and load: measured 0.9991 at dt = 5 ms), and a core whose stops
+    would be unstable (10 x stiffer) is refused when built."""
+    from torsioride_env.envs import stops as S
+    from torsioride_env.envs.core import RideCore
+
+    for axle in ("front", "rear", "both"):
+        for load in ("unloaded", "loaded"):
+            core = get_core(RideConfig(axle=axle, load=load, dt=dt), kernel=False)
+            assert 0.99 < core.stop_spectral_radius() < 1.0
+    es = load_end_stops()
+    monkeypatch.setattr(S, "load_end_stops", lambda: es.__class__(es.clearance_f, es.clearance_r,
+                                                                  10 * es.stiffness_f, 10 * es.stiffness_r))
+    with pytest.raises(ValueError, match="numerically unstable"):
+        RideCore(RideConfig(axle="rear", dt=dt), kernel=False)

@@ -55,6 +55,24 @@ class EndStops:
         self.stops = StopSet(clear, np.array([getattr(es, f"stiffness_{j}") for j in axle]), np.ascontiguousarray(Ps))
         self.n_stop = self.n_sub * self.nb
         self.stop_K = np.concatenate([clear, self.stops.stiffness])  # the kernel's constants
+        rho = self.stop_spectral_radius()
+        if rho >= 1.0:
+            raise ValueError(f"the end stops ({self.stops.stiffness.max():.4g} N m/rad, data/end_stops.toml) are "
+                             f"numerically unstable with dt={cfg.dt} s (spectral radius {rho:.6f} with every stop "
+                             f"engaged): use a smaller dt or a softer stop")
+
+    def stop_spectral_radius(self) -> float:
+        """Largest |eigenvalue| of the internal step with every stop engaged (clearance 0: the step
+        is then linear), over the extreme dampings dC = 0 and Ct_max - Ct_min: < 1 means the explicit
+        stop rule is stable with this ``dt`` (checked when the core is built)."""
+        d, st, h = self.d, self.stops, self.cfg.dt
+        bro, Gt, G = d.bar_rot[self.bars], d.Gt[:, self.bars], self.sub.G
+        Kp = st.stiffness[:, None] * st.Ps
+        rho = 0.0
+        for dC in (np.zeros(self.nb), np.repeat(self.ct_max - self.ct_min, 2)):
+            s = np.linalg.solve(np.eye(self.nb) - G * dC, (bro @ d.Phi - bro) / h + G @ Kp)  # mean bar rates
+            rho = max(rho, float(np.abs(np.linalg.eigvals(d.Phi + Gt @ (dC[:, None] * s + Kp))).max()))
+        return rho
 
     def _fused_stop(self, q: dict):
         """Corrections of the stop coordinates S_j = Ps x_j (start of internal step j): HS[j][i]
