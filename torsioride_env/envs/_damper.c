@@ -135,6 +135,7 @@ static inline __attribute__((always_inline)) int block(const int nb, const int g
         Hl += (Py_ssize_t)(ml + 4) * nb;
         if (K->stop) { /* --- end stops: S_j = Y[s0 + nb j] + taus_<j HS_j + fl_<j LS_j (rad) */
             const double *clr = K->stopK, *kst = K->stopK + nb;
+            int any = 0;
             for (int q = 0; q < nb; q++) {
                 double acc[RB];
                 for (int r = 0; r < RB; r++)
@@ -150,12 +151,12 @@ static inline __attribute__((always_inline)) int block(const int nb, const int g
                     const double e = v > c ? v - c : (v < -c ? v + c : 0.0);
                     ts[q][r] = e * kst[q];
                     if (e != 0.0)
-                        eng[q][r] = 1.0;
+                        eng[q][r] = 1.0, any = 1;
                 }
             }
             HS += (Py_ssize_t)mt * nb;
             LS += (Py_ssize_t)ml * nb;
-            for (int q = 0; q < nb; q++) /* the damper solve sees them: r += G tau_stop = -Gneg tau_stop */
+            for (int q = 0; q < nb && any; q++) /* the damper solve sees them: r += G tau_stop = -Gneg tau_stop */
                 for (int p = 0; p < nb; p++)
                     for (int r = 0; r < RB; r++)
                         s[q][r] -= Gneg[q * nb + p] * ts[p][r];
