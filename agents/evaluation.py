@@ -141,9 +141,12 @@ def _per_axle(links, ms, peak, hits) -> dict:
 def _travel(episodes: list[dict]) -> dict:
     """``travel`` of a summary: rms (over the episodes, as the other rms values) and peak bar rotation
     (rad, the chassis-side bar of each suspended link) and the end-stop hits (all suspended bars,
-    summed over the episodes), in total and per axle."""
+    summed over the episodes), in total and per axle; None for episodes without travel data."""
     def hits(vals):
         return None if any(v is None for v in vals) else int(sum(vals))
+
+    if any(e.get("travel_rms") is None or "travel_axle" not in e for e in episodes):
+        return None  # (episodes not from run_episodes, e.g. benchmarks/semi_active_bound.py)
 
     out = {"rms_rad": float(np.sqrt(np.mean([e["travel_rms"] ** 2 for e in episodes]))),
            "peak_rad": max(e["travel_max"] for e in episodes), "stop_hits": hits([e["stop_hits"] for e in episodes])}
