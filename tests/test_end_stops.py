@@ -180,3 +180,26 @@ def test_stops_stable_and_unstable_ones_refused(dt, monkeypatch):
                                                                   10 * es.stiffness_f, 10 * es.stiffness_r))
     with pytest.raises(ValueError, match="numerically unstable"):
         RideCore(RideConfig(axle="rear", dt=dt), kernel=False)
+
+
+def test_preroll_vehicle_reaching_a_stop_takes_the_general_path():
+    """The fast passive pre-roll is linear: a vehicle whose bar reaches a stop during it is redone by
+    the general path, so the episode starts where the step-by-step pre-roll (every step with the
+    stops) ends, not where the stop-less one does."""
+    from torsioride_env.envs.core import RideCore
+
+    cfg = RideConfig(stop_clearance=0.02, preroll_s=2.0, episode_s=1.0)
+    starts = {}
+    for name, c, fast in (("fast", cfg, True), ("general", cfg, False),
+                          ("no_stops", RideConfig(end_stops=False, preroll_s=2.0, episode_s=1.0), True)):
+        core = RideCore(c, kernel=False)
+        if not fast:
+            core.pre = None  # every pre-roll step by the general path
+        st = core.new_state(1)
+        core.reset_rows(st, np.array([0]), [np.random.default_rng(11)], [11])
+        starts[name] = st.x[0].copy()
+    n = RideCore(cfg, kernel=False).model.n
+    q = {k: v[:n] for k, v in starts.items()}
+    scale = np.abs(q["general"]).max()
+    assert np.abs(q["fast"] - q["general"]).max() < 1e-9 * scale
+    assert np.abs(q["no_stops"] - q["general"]).max() > 1e-3 * scale  # (the stops did act in the pre-roll)
