@@ -101,7 +101,7 @@ class TorsioRideEnv(RideFace, gym.Env):
     torsional dampers of the suspended links), ``travel_rms`` (rad, chassis-side bars) and ``travel``
     (``rms_rad`` = ``travel_rms``, ``peak_rad`` the largest |rotation| of those bars at the control
     instants, rad, and ``stop_hits`` the end-stop contacts of all suspended bars, an int: a bar's
-    stop engaged in a control step and not in the one before), and
+    stop engaged in a control step and not in the one before; per link in ``stop_hits_link``), and
     of this step ``damper_power`` (W), ``bar_rot`` (rad, per link), ``ct_applied`` (N m s/rad, per
     link), ``seat_acc`` (raw cabin-floor accelerations x, y, z, roll, pitch; m/s^2, rad/s^2),
     ``lift_off`` (a tire left the ground) and ``episode_time`` (s).
