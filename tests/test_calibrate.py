@@ -33,3 +33,17 @@ def test_calibrate_cli_resumable_and_outputs(tmp_path):
     assert "| `KTz_f` |" in md and "Acceptance bounds" in md
     bad = _run(["--workers", "0"], tmp_path)
     assert bad.returncode == 2 and "--workers" in bad.stderr
+
+
+def test_objective_edge_terms_and_lexicographic_weights():
+    from torsioride_env.paper import objective
+
+    u = [0.005, 0.5, 0.995, 0.02, 0.2]  # two on a bound (< 1 %), three more inside the 3 % barrier
+    nb, edge = objective.edge_terms(u)
+    assert nb == 2
+    assert edge == __import__("pytest").approx((0.025 + 0.025 + 0.01) / 0.03)
+    # a broken acceptance bound outweighs one parameter too many on a bound, which outweighs the
+    # barrier of every parameter sitting right on its bound
+    n = len(objective.vehicle.NAMES)
+    assert objective.W_BROKEN > objective.W_AT_BOUND > 0
+    assert objective.W_AT_BOUND > objective.W_EDGE * n / 2

@@ -15,7 +15,7 @@ from torsioride_env import spectral
 from torsioride_env.model import SEAT_OUTPUTS, assemble
 from torsioride_env.paper import objective, vehicle
 from torsioride_env.paper.tables import PAPER_LOAD_RATIO, PAPER_TABLE1, PAPER_TABLE2, table_dict
-from torsioride_env.params import load_params
+from torsioride_env.params import load_params, param_entries
 from torsioride_env.terrain import kmh_to_ms
 
 V = kmh_to_ms(5.0)
@@ -121,12 +121,26 @@ def test_plausibility_bounds_and_parameters_on_a_bound():
         assert f"- `{n}`: " in text and "no physical reason recorded" not in text, n
 
 
-@pytest.mark.xfail(strict=True, reason="bound 5 not met: the fit presses 6 parameters against their plausibility "
-                   "bounds (docs/parameters.md gives each reason); keeping them off the bounds broke bound 1")
 def test_at_most_3_parameters_on_a_bound():
+    # bound 5: at most 3 identified parameters within 1 % of their search range of a bound
     free = vehicle.recover_free(load_params("unloaded"), load_params("loaded"))
     at = objective.at_bound(vehicle.to_unit(free))
     assert len(at) <= 3, at
+
+
+def test_fixed_front_bar_damping_is_not_identifiable():
+    # Cz_f is an estimate because the data cannot identify it (docs/parameters.md): anywhere in the
+    # old search range 1-30 kN s/m it changes no acceptance bound and the least-squares term < 0.1 %
+    assert "Cz_f" not in vehicle.NAMES and "not identifiable" in param_entries("unloaded")["Cz_f"].source
+    free = vehicle.recover_free(load_params("unloaded"), load_params("loaded"))
+    base = vehicle.params_pair(free)
+    ok0 = [c.ok for c in objective.checks(objective.evaluate(*base))]
+    l0 = objective.lsq(objective.evaluate(*base))
+    for cz in (1.0e3, 3.0e4):
+        pu, pl = (p.replace(Cz_f=cz) for p in base)
+        res = objective.evaluate(pu, pl)
+        assert [c.ok for c in objective.checks(res)] == ok0, cz
+        assert abs(objective.lsq(res) / l0 - 1.0) < 1e-3, cz
 
 
 def test_front_and_rear_untied():

@@ -5,15 +5,18 @@ prints tables we could not obtain.  This module fits the free parameters of
 :mod:`torsioride_env.paper.vehicle` (plausibility bounds built into their ranges; front and
 rear untied; payload model) to the acceptance bounds of issue 10 -- Table 2 (both loads,
 front/rear/both), the load effect, Table 1's model column and the modes the paper names --
-with the cheap objective of :mod:`torsioride_env.paper.objective` (number of broken bounds +
-hinges + a small least-squares tie-breaker).
+with the cheap objective of :mod:`torsioride_env.paper.objective` (lexicographic: broken bounds of
+items 1-4 first, then parameters on a bound beyond the 3 of item 5, then hinges, a barrier on the
+distance to the bounds and a small least-squares tie-breaker).
 
 Search: global, seeded and resumable -- :func:`scipy.optimize.differential_evolution` run in
 segments of ``--segment`` generations from the previous segment's population (saved after each
 segment in ``--state``, so an interrupted run continues with ``--resume``), parallel over
 ``--workers`` processes, then a bounded local polish (Powell) of the best member in the time
 left of ``--budget-s``.  The initial population is a Latin hypercube (seeded) plus the start
-point :data:`X0` and, with ``--warm``, the current parameter files.
+point :data:`X0`, with ``--warm`` the current parameter files and with ``--warm-json`` saved best
+points; ``--warm-spread S`` replaces the hypercube by normal perturbations (s.d. S) of the first
+warm point (a search around a known good set).
 
 Output: ``torsioride_env/data/{unloaded,loaded}.toml`` (``--out-dir``), ``docs/parameters.md``
 and ``docs/calibration_report.json`` (``--report``).  Units: SI.
@@ -52,11 +55,28 @@ def _init_worker() -> None:
     threadpool_limits(1)  # tiny matrices: one BLAS thread per worker process
 
 
-def initial_population(n_pop: int, seed: int, extra: list[np.ndarray]) -> np.ndarray:
-    pop = qmc.LatinHypercube(d=len(vehicle.NAMES), seed=np.random.default_rng(seed)).random(n_pop)
+def initial_population(n_pop: int, seed: int, extra: list[np.ndarray], spread: float = 0.0) -> np.ndarray:
+    """Latin hypercube (seeded) with the ``extra`` points first; with ``spread`` > 0 the rest is
+    the first extra point plus normal perturbations of that standard deviation (unit cube) instead."""
+    rng = np.random.default_rng(seed)
+    pop = qmc.LatinHypercube(d=len(vehicle.NAMES), seed=rng).random(n_pop)
+    if spread > 0 and extra:
+        pop = np.clip(extra[0] + spread * rng.standard_normal((n_pop, len(vehicle.NAMES))), 0.0, 1.0)
     for k, x in enumerate(extra[:n_pop]):
         pop[k] = np.clip(x, 0.0, 1.0)
     return pop
+
+
+def _read_free(path: Path) -> dict[str, float]:
+    """The free parameters of a saved best point (JSON with a "free" table; fixed names ignored)."""
+    try:
+        free = json.loads(Path(path).read_text())["free"]
+    except (OSError, ValueError, KeyError) as e:
+        raise SystemExit(f"error: cannot read a best point from {path}: {e}")
+    missing = [n for n in vehicle.NAMES if n not in free]
+    if missing:
+        raise SystemExit(f"error: {path} lacks free parameters {', '.join(missing)}")
+    return {n: float(free[n]) for n in vehicle.NAMES}
 
 
 def _save_state(path: Path, pop, energies, gen: int, elapsed: float, seed: int, nfev: int) -> None:
@@ -93,7 +113,9 @@ def search(a, pool, log) -> tuple[np.ndarray, float, dict]:
             from ..params import load_params
 
             extra.append(vehicle.to_unit(vehicle.recover_free(load_params("unloaded"), load_params("loaded"))))
-        pop, gen, spent, nfev = initial_population(a.popsize * n, a.seed, extra), 0, 0.0, 0
+        for path in a.warm_json:
+            extra.insert(0, vehicle.to_unit(_read_free(path)))
+        pop, gen, spent, nfev = initial_population(a.popsize * n, a.seed, extra, a.warm_spread), 0, 0.0, 0
     polish_s = a.polish_share * a.budget_s
     mapper = pool.map if pool is not None else map
     best_u, best_f = pop[0], np.inf
@@ -159,6 +181,11 @@ def parse_args(argv):
     ap.add_argument("--state", type=Path, default=Path("runs/calibration_state.npz"), help="resumable search state")
     ap.add_argument("--resume", action="store_true", help="continue the search saved in --state")
     ap.add_argument("--warm", action="store_true", help="include the current parameter files in the initial population")
+    ap.add_argument("--warm-json", type=Path, action="append", default=[], metavar="JSON",
+                    help="include a saved best point (see --state) in the initial population (repeatable)")
+    ap.add_argument("--warm-spread", type=float, default=0.0, metavar="S",
+                    help="initial population around the first warm point (normal, s.d. S in the unit cube) "
+                         "instead of a Latin hypercube (default 0: hypercube)")
     ap.add_argument("--out-dir", type=Path, default=None, help="folder for unloaded.toml / loaded.toml (default: package data)")
     ap.add_argument("--report", type=Path, default=Path("docs/calibration_report.json"))
     ap.add_argument("--report-only", action="store_true", help="no search: rewrite the report of the current parameter files")
@@ -167,8 +194,10 @@ def parse_args(argv):
     ap.add_argument("--polish-s", type=float, default=0.0,
                     help="with --from-best: polish that point locally for this many seconds first")
     a = ap.parse_args(argv)
-    if a.budget_s <= 0 or a.workers < 1 or a.popsize < 2 or a.segment < 1 or a.generations < 1 or not 0 <= a.polish_share < 1:
-        ap.error("need --budget-s > 0, --workers >= 1, --popsize >= 2, --segment >= 1, --generations >= 1, 0 <= --polish-share < 1")
+    if a.budget_s <= 0 or a.workers < 1 or a.popsize < 2 or a.segment < 1 or a.generations < 1 or not 0 <= a.polish_share < 1 \
+            or not 0 <= a.warm_spread <= 1:
+        ap.error("need --budget-s > 0, --workers >= 1, --popsize >= 2, --segment >= 1, --generations >= 1, "
+                 "0 <= --polish-share < 1, 0 <= --warm-spread <= 1")
     for p in (a.report.parent, a.state.parent):
         if not p.exists():
             ap.error(f"folder {p} does not exist")

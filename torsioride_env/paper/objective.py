@@ -239,19 +239,34 @@ def at_bound(u: np.ndarray, tol: float = AT_BOUND_TOL) -> list[str]:
     return [n for n, x in zip(vehicle.NAMES, u) if min(x, 1 - x) < tol]
 
 
+#: lexicographic weights of :func:`objective`: one broken acceptance bound (items 1-4) outweighs
+#: any realistic hinge sum, and one parameter on a bound beyond the 3 of item 5 outweighs the
+#: hinges and the tie-breaker, so the search moves parameters off their bounds where that breaks
+#: no bound of items 1-4
+W_BROKEN, W_AT_BOUND = 10.0, 2.0
+#: barrier: a parameter closer than EDGE (share of its search range) to a bound pays
+#: W_EDGE x (EDGE - distance) / EDGE, so that it leaves the bound where that costs (almost) nothing
+EDGE, W_EDGE = 0.03, 0.05
+
+
+def edge_terms(u: np.ndarray) -> tuple[int, float]:
+    """(number of free parameters on a bound, barrier sum) of a unit-cube point."""
+    d = np.minimum(np.asarray(u), 1 - np.asarray(u))
+    return int(np.sum(d < AT_BOUND_TOL)), float(np.sum(np.maximum(0.0, EDGE - d) / EDGE))
+
+
 def objective(u: np.ndarray) -> float:
-    """Number of broken bounds + their hinges + 3 x lsq (lower is better); 1e3 if infeasible."""
+    """Lexicographic (lower is better): W_BROKEN x broken bounds of items 1-4, + their hinges,
+    + W_AT_BOUND x parameters on a bound beyond 3 (item 5), + the barrier, + 3 x lsq; 1e3 if infeasible."""
     try:
         pu, pl = vehicle.params_pair(vehicle.from_unit(u))
         res = evaluate(pu, pl)
     except (ValueError, np.linalg.LinAlgError):
         return 1.0e3
     cs = checks(res)
-    u = np.asarray(u)
-    nb = len(at_bound(u))
-    # a hinge that keeps parameters off their bounds unless the fit gains from it
-    edge = float(np.sum(np.maximum(0.0, 2 * AT_BOUND_TOL - np.minimum(u, 1 - u)) / AT_BOUND_TOL))
-    pen = sum((not c.ok) + c.hinge for c in cs) + (nb > B["max_at_bound"]) + 0.2 * edge
+    nb, edge = edge_terms(u)
+    pen = (W_BROKEN * sum(not c.ok for c in cs) + sum(c.hinge for c in cs)
+           + W_AT_BOUND * max(0, nb - B["max_at_bound"]) + W_EDGE * edge)
     val = pen + 3.0 * lsq(res)
     return float(val) if math.isfinite(val) else 1.0e3
 
@@ -266,8 +281,8 @@ def residual_vector(u: np.ndarray) -> np.ndarray:
     except (ValueError, np.linalg.LinAlgError):
         return np.full(n or 1, 10.0)
     r = [c.hinge for c in checks(res)]
-    uu = np.asarray(u)
-    r += list(0.45 * np.maximum(0.0, 2 * AT_BOUND_TOL - np.minimum(uu, 1 - uu)) / AT_BOUND_TOL)
+    d = np.minimum(np.asarray(u), 1 - np.asarray(u))
+    r += list(math.sqrt(W_EDGE) * np.maximum(0.0, EDGE - d) / EDGE)
     r += [math.sqrt(3.0 / 90) * math.log1p(d) for (*_, d) in cell_devs(res)]
     for (load, s), x in res.items():
         r += [math.sqrt(9.0 / 90) * math.log(x.A8 / PAPER_TABLE2[load][s]["A8"])]

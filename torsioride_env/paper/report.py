@@ -14,22 +14,18 @@ from ..params import PARAM_NAMES, UNITS, read_param_file, write_param_file
 from . import objective, vehicle
 from .tables import AXES, CONFIGS, PAPER_TABLE1, PAPER_TABLE2, table_dict
 
-#: why an identified parameter that ends on a bound may stay there (docs/parameters.md)
-#: (evidence: each parameter moved 10 % of its search range inward, all others fixed, 17:25 run of
-#: the shipped set; see the closing note of issue 10)
+#: why an identified parameter that ends on, or near, a bound stays there (docs/parameters.md)
+#: (evidence: each parameter moved 3 % and 10 % of its search range inward, all others fixed, on the
+#: shipped set of the bound-5 re-identification; docs/parameters.md "How the shipped set was reached")
 AT_BOUND_REASONS: dict[str, str] = {
-    "m_s": "the paper's levels and load effect need the heaviest plausible sprung mass: 10 % of the range lower "
-           "(11.13 t) breaks the cells bound, the median and the both-suspended load ratio.",
-    "Cz_f": "not identifiable: 10 % of its (log) range inward (1.43 kN s/m) changes no bound and the least-squares "
-            "term by < 0.1 % (the front bars' vertical damping acts in series with stiff bars, Kz_f 19 MN/m).",
-    "Kt_f": "the fit wants front torsion bars softer than the range allows: 10 % inward (19.7 kN m/rad) breaks the "
-            "cells bound, the front-suspended bounce mode (both loads) and the loaded both-suspended pitch mode.",
-    "m_ur": "a light rear axle keeps the loaded rear-suspended bounce mode above 1.65 Hz: 10 % inward (995 kg) "
-            "moves it below.",
-    "m_p": "the paper's small load effect (A(8) ratios 0.93-0.97) pulls the carried share to the smallest plausible "
-           "value: 1.82 t breaks the both-suspended load ratio and the loaded rear-suspended bounce mode.",
-    "x_p": "the same pull: a payload farther behind the rear axle (-3.66 m) lowers the loaded rear-suspended bounce "
-           "mode below 1.65 Hz.",
+    "m_s": "the paper's levels and load effect need a heavy sprung mass: 3 % of the range lower (11.29 t) breaks the "
+           "cells bound (a fifth cell: unloaded front weighted x +15.4 %), the median (7.05 %) and the "
+           "both-suspended load ratio (-5.1 %); 11.5 t (the ceiling) drops the loaded rear bounce mode just below 1.65 Hz.",
+    "m_p": "the paper's small load effect (A(8) ratios 0.93-0.97) pulls the carried share towards the smallest "
+           "plausible value: 3 % of the range more (1.67 t) drops the loaded rear-suspended bounce mode to 1.64 Hz, "
+           "10 % more (1.88 t) also breaks the both-suspended load ratio.",
+    "Kz_f": "weakly identified: stiff front bars in series with the tires; 10 % of the (log) range lower (13.6 MN/m) "
+            "breaks no bound and changes the least-squares term by 0.2 %, 5 MN/m breaks three bounce-mode bounds.",
 }
 
 
@@ -100,10 +96,11 @@ def build_report(free: dict, f_obj: float | None, info: dict) -> tuple[dict, dic
     res = objective.evaluate(pu, pl, spectral.F_GRID)
     u = vehicle.to_unit(free)
     at = objective.at_bound(u)
+    near = objective.at_bound(u, objective.EDGE)
     rep = {
         "search": info, "objective": f_obj,
         "free": {f.name: {"value": free[f.name], "unit": f.unit, "bounds": [f.lo, f.hi], "note": f.note,
-                          "at_bound": f.name in at} for f in vehicle.ALL_FREE},
+                          "at_bound": f.name in at, "near_bound": f.name in near} for f in vehicle.ALL_FREE},
         "at_bound": at,
         "checks": [{"name": c.name, "ok": c.ok, "detail": c.detail} for c in objective.checks(res)]
         + [{"name": "B5 at most 3 identified parameters on a bound", "ok": len(at) <= 3, "detail": ", ".join(at) or "none"}],
@@ -164,16 +161,17 @@ def write_parameters_md(path: Path, data_dir: Path, rep: dict) -> None:
          "Model: point-contact tires, front and rear parameters untied, payload model of",
          "`torsioride_env/paper/vehicle.py` (docs/model.md).", ""]
     if s:
-        L += [f"Search: differential evolution, seed {s.get('seed')}, population {s.get('popsize')} x "
-              f"{len(vehicle.NAMES)}, {s.get('generations')} generations, {s.get('evaluations')} evaluations, "
-              f"{s.get('workers')} worker(s), wall time {s.get('wall_s', 0):.0f} s ({s.get('wall_s', 0) / 60:.1f} min), "
-              f"then local polish (least squares + Powell); objective {rep['objective']:.4f}.", ""]
-    L += ["Structural changes of issue 10 in this fit: point-contact tires (the enveloping filter off), front and",
-          "rear parameters untied (15 per axle), payload = carried share on the sprung mass + load-dependent tire",
-          "stiffness, free coherence exponent. A re-polish that kept every parameter at least 2 % of its range off",
-          "its bounds (objective hinge) pressed 9 parameters against that margin and then broke bound 1 (a fifth",
-          "Table-2 cell beyond the strict bound: unloaded front weighted x +16.4 %); the shipped set is the one",
-          "that meets bounds 1-4.", ""]
+        L += [f"Search (the shipped set's last run): {s.get('method', 'differential evolution')}, seed {s.get('seed')}, "
+              f"population {s.get('popsize')} x {s.get('n_free', len(vehicle.NAMES))}, {s.get('generations')} generations, "
+              f"{s.get('evaluations')} evaluations, {s.get('workers')} worker(s), wall time {s.get('wall_s', 0):.0f} s "
+              f"({s.get('wall_s', 0) / 60:.1f} min), then local polish (least squares + Powell); objective "
+              f"{rep['objective']:.4f} (:func:`torsioride_env.paper.objective.objective`).", ""]
+        if s.get("history"):
+            L += ["How the shipped set was reached (structural changes tried, best residuals, wall times):", ""]
+            L += [f"- {h}" for h in s["history"]] + [""]
+    L += ["Structural changes of issue 10 in this model: point-contact tires (the enveloping filter off), front and",
+          "rear parameters untied (15 per axle, 14 free on the front axle: Cz_f is an estimate, not identifiable),",
+          "payload = carried share on the sprung mass + load-dependent tire stiffness, free coherence exponent.", ""]
     L += _param_table(data_dir)
     L += ["", "## Free parameters of the search", "", "| name | unit | value | bounds | at bound | meaning / reason of the bounds |",
           "|---|---|---|---|---|---|"]
@@ -184,6 +182,10 @@ def write_parameters_md(path: Path, data_dir: Path, rep: dict) -> None:
           f"{', '.join(rep['at_bound']) or 'none'}."]
     for n in rep["at_bound"]:
         L.append(f"- `{n}`: {AT_BOUND_REASONS.get(n, 'no physical reason recorded: the fit pushes it there')}")
+    near = [n for n, v in rep["free"].items() if v.get("near_bound") and not v["at_bound"]]
+    L += ["", f"Identified parameters near a bound (within the objective's {100 * objective.EDGE:g} % barrier, not on it): "
+          f"{', '.join(near) or 'none'}."]
+    L += [f"- `{n}`: {AT_BOUND_REASONS.get(n, 'the barrier holds it at its edge')}" for n in near]
     L += ["", "## Acceptance bounds (issue 10), full frequency grid", "", "| bound | met | value |", "|---|---|---|"]
     L += [f"| {c['name']} | {'yes' if c['ok'] else '**no**'} | {c['detail']} |" for c in rep["checks"]]
     L += ["", "## Residuals: model vs paper, % deviation per cell", ""] + _residual_table(rep["deviation_percent"])

@@ -44,6 +44,9 @@ FIXED: dict[str, tuple[float, str]] = {
     "h1_r": (0.15, "estimate: links 0.15 m above the axle centre"),
     "Cy_f": (5.0e3, "estimate: radial damping of the bushing (loss factor ~0.1 at 10 Hz)"),
     "Cy_r": (5.0e3, "estimate: radial damping of the bushing (loss factor ~0.1 at 10 Hz)"),
+    "Cz_f": (5.0e3, "estimate: not identifiable (sensitivity: anywhere in 1-30 kN s/m it changes no acceptance bound "
+                    "and the least-squares term by < 0.03 %; in series with stiff front bars); the bushing's radial "
+                    "damping Cy (loss factor ~0.1 at 10 Hz)"),
     "seat_y": (0.0, "estimate: seat on the vehicle centre line"),
     "terrain_contact_length": (0.0, "paper: point-contact tires (no enveloping filter)"),
     "terrain_coherence_cutoff_n": (1.0 / kmh_to_ms(5.0), "paper: coherence cut-off 1 Hz at 5 km/h (spatial 0.72 cycle/m)"),
@@ -65,6 +68,11 @@ class Free:
 
 
 def _axle(j: str, word: str) -> tuple[Free, ...]:
+    """The untied free parameters of axle ``j`` (those in :data:`FIXED` are left out)."""
+    return tuple(f for f in _axle_all(j, word) if f.name not in FIXED)
+
+
+def _axle_all(j: str, word: str) -> tuple[Free, ...]:
     return (
         Free(f"m_u{j}", 900.0, 1800.0, False, (f"m_u{j}",), f"{word} axle mass incl. wheels, differential, planetary hubs", "kg"),
         Free(f"I_u{j}", 500.0, 2500.0, True, (f"I_u{j}",), f"{word} axle roll inertia incl. wheels (2 x 400 kg wheels at 1.2 m: ~1150)", "kg m^2"),
