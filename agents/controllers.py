@@ -69,9 +69,10 @@ from .best_constant import best_constant_ct
 
 CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed", "clipped_lqr")
 #: LQR effort weight of ``clipped_lqr`` (1/(N m)^2 per bar torque), by suspended axle(s): the best
-#: of 1e-9 .. 1e-7 (half decades) on terrain seeds 20000-20002, which no evaluation uses
-#: (``python benchmarks/semi_active_bound.py --clipped --clipped-mech --seed0 20000 --episodes 3``)
-CLIPPED_LQR_RHO = {"front": 3e-8, "rear": 3e-8, "both": 1e-9}
+#: of 1e-9 .. 1e-7 (half decades) on terrain seeds 20000-20002, which no evaluation uses, on the
+#: vehicle of docs/parameters.md (re-tuned after the bound-5 re-identification; before: 3e-8, 3e-8,
+#: 1e-9) (``python benchmarks/tune_clipped_rho.py``)
+CLIPPED_LQR_RHO = {"front": 1e-8, "rear": 1e-8, "both": 3e-8}
 BUILTIN = ("passive", "best_constant") + CLASSIC
 
 

@@ -8,7 +8,7 @@ tire force to the static load, on the coarse grid :data:`F_FIT` with modal super
 (:func:`torsioride_env.spectral.output_frf_modal`) and weightings evaluated once.
 :func:`checks` turns that into the acceptance bounds (issue 10, items 1-4; item 5's "at most 3
 parameters on a bound" is added by :func:`objective`), each with a pass flag and a continuous
-hinge (0 well inside the bound) used by the search.
+hinge (0 well inside the bound) used by the search; :func:`objective` weighs them lexicographically.
 """
 
 from __future__ import annotations
