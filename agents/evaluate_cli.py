@@ -3,7 +3,8 @@
     torsioride-evaluate --axle both --all                       # (or python evaluate.py) every built-in controller
     torsioride-evaluate --axle both --policy pretrained --all   # ... and the shipped agent
     torsioride-evaluate --axle rear --controller skyhook --json out.json --plot psd.png
-    torsioride-evaluate --paper [--json PATH] [--plot PATH.png] # the paper's figures (physics issue)
+    torsioride-evaluate --axle both --all --csv runs.csv --export-signals sig.mat --plot psd.pdf
+    torsioride-evaluate --paper [--json PATH] [--plot PATH.pdf] # the paper's tables and Fig. 2
 
 Every controller runs on the same fixed evaluation terrains (seeds 10 000 + SEED + k,
 k < EPISODES; training never uses seeds >= 10 000), so the same command always prints the
@@ -45,7 +46,12 @@ def parse_args(argv, prog: str = "torsioride-evaluate"):
     p.add_argument("--episodes", type=int, default=4, help="number of evaluation terrains (default 4)")
     p.add_argument("--episode-s", type=float, default=None, help="episode length in s (default: the env's)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the results as JSON")
-    p.add_argument("--plot", default=None, metavar="PATH.png", help="seat-acceleration PSDs, passive vs controllers")
+    p.add_argument("--plot", default=None, metavar="PATH.{pdf,svg,png}",
+                   help="print figures (7 in wide): PSDs of the band-limited seat accelerations in PATH, of the "
+                        "ISO-weighted ones in STEM_weighted.EXT, weighted 1/3-octave band rms in STEM_third_octave.EXT")
+    p.add_argument("--csv", default=None, metavar="PATH", help="metrics per controller and terrain as CSV (agents/outputs.py)")
+    p.add_argument("--export-signals", default=None, metavar="PATH.{npz,mat,csv}",
+                   help="seat time histories (raw, weighted, band-limited) and damping of every controller, every terrain")
     p.add_argument("--trust-pickle", action="store_true",
                    help="allow a policy folder's pickled files (old format: they can run arbitrary code)")
     return p.parse_args(argv)
@@ -97,11 +103,10 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
     if "passive" not in names:
         names.insert(0, "passive")
     names = list(dict.fromkeys(names))
-    for path in (args.json, args.plot):
-        if path is not None:
-            parent = Path(path).resolve().parent
-            if not parent.is_dir():
-                return fail(f"cannot write {path!r}: folder {str(parent)!r} does not exist")
+    from .outputs import check_paths
+    err = check_paths(args)
+    if err:
+        return fail(err)
     try:
         import torch
         from threadpoolctl import threadpool_limits
@@ -120,8 +125,9 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
 
 
 def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
-    from .controllers import controller_obs_mode, make_controller
+    from .controllers import controller_obs_mode, env_config, make_controller
     from .evaluation import add_changes, eval_seeds, format_table, make_vec_env, run_episodes, summarise
+    from .outputs import ident_columns, signal_set, write_requested
     from .sb3 import load_policy
 
     base = {"axle": args.axle, "load": args.load}
@@ -135,9 +141,9 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     runs = [(n, controller_obs_mode(n)) for n in names]
     if policy is not None:
         runs.append(("policy", policy.obs_mode))
-    results, described, seat = {}, {}, {}
+    results, described, seat, episodes, ident = {}, {}, {}, {}, {}
     venvs: dict = {}
-    record = args.plot is not None
+    record = args.plot is not None or args.export_signals is not None
     try:
         for name, mode in runs:
             kw = dict(base)
@@ -160,9 +166,10 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
                 ctrl = make_controller(name, venv)
             res = run_episodes(ctrl, kw, seeds, record_seat=record, venv=venv)
             results[name] = summarise(res["episodes"])
+            episodes[name], ident[name] = res["episodes"], ident_columns(venv, args)
             described[name] = ctrl.describe()
-            if record and "seat" in res:
-                seat[name] = res["seat"]
+            if record and "signals" in res:
+                seat[name] = signal_set(res["signals"], seeds, env_config(venv).config.control_period, env_config(venv).links)
             cfg_env = venv
     finally:
         for v in venvs.values():
@@ -170,7 +177,6 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     add_changes(results)
     for n, d in described.items():
         results[n]["controller"] = d
-    from .controllers import env_config
     c = env_config(cfg_env).config  # the environment's public face
     config = {"axle": args.axle, "load": args.load, "speed_kmh": c.speed_kmh,
               "episodes": args.episodes, "seeds": seeds, "env_kwargs": base, "episode_s": c.episode_s,
@@ -183,44 +189,6 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     if args.json:
         Path(args.json).write_text(json.dumps({"controllers": results, "config": config}, indent=2, default=float))
         print(f"wrote {args.json}")
-    if args.plot:
-        if not seat:
-            print(f"{prog}: warning: the environment reports no seat acceleration signal; no plot", file=sys.stderr)
-        else:
-            plot_psd(seat, float(config["control_period"] or 0.01), args.plot, config)
-            print(f"wrote {args.plot}")
+    write_requested(args, episodes, ident, seat, config, prog)
     return 0
 
-
-def plot_psd(seat: dict, dt: float, path: str, config: dict) -> None:
-    """Seat-acceleration PSDs (Welch, all episodes averaged), passive vs each controller (Fig. 2 style)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from scipy.signal import welch
-
-    axes = ("x", "y", "z", "roll", "pitch")
-    units = ("(m/s²)²/Hz",) * 3 + ("(rad/s²)²/Hz",) * 2
-    fs = 1.0 / dt
-    n_ax = next(iter(seat.values())).shape[2]
-    fig, axs = plt.subplots(1, n_ax, figsize=(3.6 * n_ax, 3.4), squeeze=False)
-    for name, s in seat.items():  # s: (episodes, T, n_ax)
-        nper = min(s.shape[1], int(round(20 * fs)))  # 20 s segments (0.05 Hz resolution)
-        f, P = welch(s, fs=fs, nperseg=nper, axis=1)
-        P = P.mean(axis=0)
-        for k in range(n_ax):
-            axs[0, k].loglog(f[1:], P[1:, k], lw=1.6 if name == "passive" else 1.0,
-                             color="k" if name == "passive" else None, label=name)
-    for k in range(n_ax):
-        a = axs[0, k]
-        a.set_xlim(0.3, min(fs / 2, 50))
-        a.set_xlabel("frequency (Hz)")
-        a.set_title(f"seat {axes[k]}")
-        a.set_ylabel(f"PSD {units[k]}")
-        a.grid(True, which="both", alpha=0.3)
-    axs[0, 0].legend(fontsize=7)
-    fig.suptitle(f"Seat acceleration PSDs, axle={config['axle']}, load={config['load']}, "
-                 f"{config['speed_kmh']} km/h", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)

@@ -47,9 +47,13 @@ def _row(v, i):
     return np.asarray(v)[i]
 
 
-def seat_signals(infos: dict, n: int):
-    """Raw seat accelerations (n, 5) at this control instant (``info["seat_acc"]``)."""
-    return np.asarray(infos["seat_acc"], float).reshape(n, 5).copy()
+#: the per-step signals ``run_episodes(record_seat=True)`` keeps (info keys; (n, 5) each, ``ct_applied`` (n, links))
+SIGNAL_KEYS = ("seat_acc", "seat_weighted", "seat_unweighted", "ct_applied")
+
+
+def step_signals(infos: dict, n: int) -> dict:
+    """The :data:`SIGNAL_KEYS` of this control instant that the environment reports, (n, k) copies."""
+    return {k: np.asarray(infos[k], float).reshape(n, -1).copy() for k in SIGNAL_KEYS if k in infos}
 
 
 def reset_with_seeds(venv, seeds):
@@ -92,7 +96,7 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
             travel_max[live] = np.maximum(travel_max[live], tr.max(axis=1)[live])
             steps[live] += 1
             if record_seat:
-                seat.append(seat_signals(infos, n))
+                seat.append(step_signals(infos, n))
             ended = (np.asarray(term) | np.asarray(trunc)) & live
             for i in np.flatnonzero(ended):
                 final[i] = {"A8": float(_row(infos["A8"], i)), "a_v": float(_row(infos["a_v"], i)),
@@ -113,7 +117,9 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
         final[i]["travel_max"] = float(travel_max[i])
     out = {"episodes": final}
     if record_seat and seat:
-        out["seat"] = np.stack(seat, axis=1)  # (n, T, 5)
+        # (n, T, k) per signal; equal-length episodes (the evaluation's); "seat" = the raw seat_acc
+        out["signals"] = {k: np.stack([s[k] for s in seat], axis=1) for k in seat[0]}
+        out["seat"] = out["signals"]["seat_acc"]
     return out
 
 

@@ -92,6 +92,7 @@ def info_arrays(core: RideCore, terms: dict | None, met: dict) -> dict:
     for k in ("a_v", "A8", "damper_power", "mean_damper_power", "travel_rms", "lift_off", "episode_time",
               "bar_rot", "ct_applied", "seat_acc"):
         info[k] = met[k]
+    info["seat_weighted"], info["seat_unweighted"] = met["seat_iso"][:, :5], met["seat_iso"][:, 5:]
     return info
 
 
@@ -113,7 +114,9 @@ def post_info(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray, n:
             "a_v": met[:n, MET["a_v"]], "A8": met[:n, MET["A8"]], "damper_power": si["power"][:n],
             "mean_damper_power": met[:n, MET["mean_damper_power"]], "travel_rms": met[:n, MET["travel_rms"]],
             "lift_off": si["lift"][:n].copy(), "episode_time": st.ep[:n] * core.cfg.control_period,
-            "bar_rot": out[:n, core.i_rotc], "ct_applied": st.c_app[:n].copy(), "seat_acc": out[:n, core.i_acc]}
+            "bar_rot": out[:n, core.i_rotc], "ct_applied": st.c_app[:n].copy(), "seat_acc": out[:n, core.i_acc],
+            "seat_weighted": out[:n, core.i_iso0:core.i_iso0 + 5],
+            "seat_unweighted": out[:n, core.i_iso0 + 5:core.i_iso0 + 10]}
 
 
 def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray) -> dict:
@@ -127,7 +130,8 @@ def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray
             "a_v": m[MET["a_v"]], "A8": m[MET["A8"]], "damper_power": float(si["power"][0]),
             "mean_damper_power": m[MET["mean_damper_power"]], "travel_rms": m[MET["travel_rms"]],
             "lift_off": bool(si["lift"][0]), "episode_time": int(st.ep[0]) * core.cfg.control_period,
-            "bar_rot": o[core.i_rotc], "ct_applied": st.c_app[0].copy(), "seat_acc": o[core.i_acc]}
+            "bar_rot": o[core.i_rotc], "ct_applied": st.c_app[0].copy(), "seat_acc": o[core.i_acc],
+            "seat_weighted": o[core.i_iso0:core.i_iso0 + 5], "seat_unweighted": o[core.i_iso0 + 5:core.i_iso0 + 10]}
 
 
 def info_row(info: dict, i: int) -> dict:

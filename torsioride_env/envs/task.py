@@ -190,6 +190,7 @@ class RideTask:
             damper_power=np.zeros(R) if step_info is None else step_info["power"],
             lift_off=np.zeros(R, dtype=bool) if step_info is None else step_info["lift"],
             bar_rot=out[:, self.i_rotc], ct_applied=st.c_app.copy(), seat_acc=out[:, self.i_acc],
+            seat_iso=out[:, self.i_iso0:self.i_iso0 + 10],  # the ISO-weighted (5), band-limited (5) signals
             episode_time=st.ep * self.cfg.control_period)
 
 

@@ -101,7 +101,9 @@ class TorsioRideEnv(RideFace, gym.Env):
     torsional dampers of the suspended links) and ``travel_rms`` (rad, chassis-side bars), and
     of this step ``damper_power`` (W), ``bar_rot`` (rad, per link), ``ct_applied`` (N m s/rad, per
     link), ``seat_acc`` (raw cabin-floor accelerations x, y, z, roll, pitch; m/s^2, rad/s^2),
-    ``lift_off`` (a tire left the ground) and ``episode_time`` (s).
+    ``seat_weighted`` and ``seat_unweighted`` (the ISO 2631-1 weighted and band-limited signals of
+    the five axes at this instant, whose mean squares over the episode are ``rms_weighted`` and
+    ``rms_unweighted`` squared), ``lift_off`` (a tire left the ground) and ``episode_time`` (s).
 
     ## Starting State
     Static equilibrium on the terrain (``simulate.quasi_static_state``: the static deflection under
