@@ -167,6 +167,7 @@ class TorsioRideEnv(RideFace, gym.Env):
         self._st = None
         self._last = None  # outputs of the last step (vehicle_state)
         self._a2 = np.zeros((2, self.core.nl), dtype=np.float32)  # the action of the vehicle and its dummy row
+        self._renderer = None  # render.RideRenderer (rgb_array mode), made at the first reset
 
     # ------------------------------------------------------------------ public helpers
     def passive_action(self) -> np.ndarray:
@@ -201,6 +202,18 @@ class TorsioRideEnv(RideFace, gym.Env):
             raise ValueError("simulation_inputs() needs a terrain record in one piece (preroll_s + episode_s <= 40 s)")
         return np.array(st.W[0]), np.array(st.x[0])
 
+    def road_profile(self, behind_s: float, ahead_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Terrain under the front wheels around now (for drawing): (t (n,) s relative to now,
+        from -behind_s to +ahead_s at the internal step ``dt``; elevations (n, 2) of the left and
+        right tracks, m).  The rear wheels follow the same tracks ``wheelbase / speed`` later.
+        Clipped to the terrain block in memory (streamed records: 40 s blocks)."""
+        if self._st is None:
+            raise gym.error.ResetNeeded("call reset() first")
+        c, st, dt = self.core, self._st, self.config.dt
+        j = int(st.k[0] - (st.kend[0] - c.n_control)) * c.n_sub  # sample of now in the block
+        lo, hi = max(0, j - int(round(behind_s / dt))), min(c.n_record, j + int(round(ahead_s / dt)) + 1)
+        return (np.arange(lo, hi) - j) * dt, np.array(st.W[0, lo:hi, :2])
+
     def ct_from_unit(self, u) -> np.ndarray:
         """Damping (N m s/rad) of ``damping_link`` observation entries."""
         c = self.core
@@ -218,6 +231,12 @@ class TorsioRideEnv(RideFace, gym.Env):
         met = core.metrics(out, self._st)
         self._last = out[0].copy()
         obs = core.observe(out[:1], self._st.c_app[:1])[0]
+        if self.render_mode is not None:  # the seat trace starts with the episode
+            if self._renderer is None:
+                from .render import RideRenderer
+
+                self._renderer = RideRenderer(self)
+            self._renderer.reset()
         return obs, info_row(info_arrays(core, None, met), 0)
 
     def step(self, action):
@@ -239,6 +258,8 @@ class TorsioRideEnv(RideFace, gym.Env):
             obs = core.observe(out[:1], st.c_app[:1])
             reward = float(reward[0])
         self._last = out[0].copy()
+        if self._renderer is not None:
+            self._renderer.record(info["episode_time"], info["seat_acc"])
         n = self.config.episode_steps
         return obs[0], reward, False, n is not None and int(st.ep[0]) >= n, info
 
@@ -246,6 +267,6 @@ class TorsioRideEnv(RideFace, gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; use render_mode='rgb_array'")
             return None
-        from .render import render_frame
-
-        return render_frame(self)
+        if self._renderer is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        return self._renderer.frame(self)

@@ -96,48 +96,46 @@ def format_tables(doc: dict) -> str:
 
 
 def plot_fig2(path: str | Path, speed_kmh: float = SPEED_KMH) -> None:
-    """Fig. 2: seat acceleration PSDs (x, y, z, roll) of the unloaded vehicle."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Fig. 2: seat acceleration PSDs (x, y, z, roll) of the unloaded vehicle, front-, rear- and
+    both-suspended (exact frequency-domain PSDs); print figure, type by extension (:mod:`..plots`)."""
+    from .. import plots
 
     p = load_params("unloaded")
     f = np.linspace(0.1, 10.0, 1000)
-    fig, axs = plt.subplots(2, 2, figsize=(10, 7), constrained_layout=True)
-    titles = ["a) longitudinal (x)", "b) lateral (y)", "c) vertical (z)", "d) roll"]
-    units = ["(m/s$^2$)$^2$/Hz"] * 3 + ["(rad/s$^2$)$^2$/Hz"]
-    for s, style in (("front", "-"), ("rear", "--"), ("both", ":")):
-        _, psd = spectral.seat_psd(assemble(p, s), kmh_to_ms(speed_kmh), f)
-        for k, ax in enumerate(axs.flat):
-            ax.plot(f, psd[:, k], style, label=f"{s}-suspended")
-    for k, ax in enumerate(axs.flat):
-        ax.set_title(titles[k])
-        ax.set_xlabel("frequency (Hz)")
-        ax.set_ylabel("PSD " + units[k])
-        ax.set_xlim(0, 10)
-        ax.grid(alpha=0.3)
-        ax.legend()
-    fig.suptitle(f"Seat acceleration PSD, unloaded vehicle, {speed_kmh:g} km/h (identified parameters)")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    psd = {f"{s}-suspended": spectral.seat_psd(assemble(p, s), kmh_to_ms(speed_kmh), f)[1] for s in ("front", "rear", "both")}
+    fig = plots.fig2_figure(f, psd, f"Seat acceleration PSD, unloaded vehicle, {speed_kmh:g} km/h (identified parameters)")
+    plots.save(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="evaluate.py --paper", description="Reproduce the paper's Tables 1-2 and Fig. 2")
     ap.add_argument("--paper", action="store_true")
     ap.add_argument("--json", type=Path, default=None, help="write the numbers as JSON")
-    ap.add_argument("--plot", type=Path, default=None, help="draw Fig. 2 (PNG)")
-    a, _ = ap.parse_known_args(argv)
+    ap.add_argument("--plot", type=Path, default=None, help="draw Fig. 2 (.pdf, .svg or .png)")
+    a, extra = ap.parse_known_args(argv)
+    if extra:  # one line, not ignored: every axle, both loads and 5 km/h are what the paper's tables are
+        bad = next((x.split("=")[0] for x in extra if x.startswith("-")), extra[0])
+        print(f"evaluate.py --paper: error: {bad} is not an option of --paper, which reproduces the paper's fixed "
+              f"set-up (every axle, both loads, {SPEED_KMH:g} km/h); it takes only --json PATH and --plot PATH",
+              file=sys.stderr)
+        return 2
+    if a.plot is not None:
+        from ..plots import check_format
+        try:
+            check_format(a.plot)
+        except ValueError as e:
+            print(f"evaluate.py --paper: error: {e}", file=sys.stderr)
+            return 2
+    for path in (a.json, a.plot):
+        if path is not None and not path.parent.exists():
+            print(f"evaluate.py --paper: error: cannot write {str(path)!r}: folder {str(path.parent)!r} does not exist",
+                  file=sys.stderr)
+            return 2
     t0 = time.perf_counter()
     doc = compute()
     el = time.perf_counter() - t0
     print(format_tables(doc))
     print(f"\n(frequency-domain analysis of 8 configurations in {el:.2f} s)")
-    for path in (a.json, a.plot):
-        if path is not None and not path.parent.exists():
-            print(f"error: folder {path.parent} does not exist", file=sys.stderr)
-            return 2
     if a.json is not None:
         a.json.write_text(json.dumps(doc, indent=1))
         print(f"wrote {a.json}")
