@@ -125,9 +125,9 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
 
 
 def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
-    from .controllers import controller_obs_mode, env_config, make_controller
+    from .controllers import controller_obs_mode, make_controller
     from .evaluation import add_changes, eval_seeds, format_table, make_vec_env, run_episodes, summarise
-    from .outputs import ident_columns, signal_set, write_requested
+    from .outputs import run_meta, write_requested
     from .sb3 import load_policy
 
     base = {"axle": args.axle, "load": args.load}
@@ -141,7 +141,7 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     runs = [(n, controller_obs_mode(n)) for n in names]
     if policy is not None:
         runs.append(("policy", policy.obs_mode))
-    results, described, seat, episodes, ident = {}, {}, {}, {}, {}
+    results, described, seat, episodes, meta = {}, {}, {}, {}, {}
     venvs: dict = {}
     record = args.plot is not None or args.export_signals is not None
     try:
@@ -166,10 +166,10 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
                 ctrl = make_controller(name, venv)
             res = run_episodes(ctrl, kw, seeds, record_seat=record, venv=venv)
             results[name] = summarise(res["episodes"])
-            episodes[name], ident[name] = res["episodes"], ident_columns(venv, args)
+            episodes[name], meta[name] = res["episodes"], run_meta(venv, args)  # (agents/outputs.py)
             described[name] = ctrl.describe()
             if record and "signals" in res:
-                seat[name] = signal_set(res["signals"], seeds, env_config(venv).config.control_period, env_config(venv).links)
+                seat[name] = res["signals"]
             cfg_env = venv
     finally:
         for v in venvs.values():
@@ -177,6 +177,7 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     add_changes(results)
     for n, d in described.items():
         results[n]["controller"] = d
+    from .controllers import env_config
     c = env_config(cfg_env).config  # the environment's public face
     config = {"axle": args.axle, "load": args.load, "speed_kmh": c.speed_kmh,
               "episodes": args.episodes, "seeds": seeds, "env_kwargs": base, "episode_s": c.episode_s,
@@ -189,6 +190,6 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     if args.json:
         Path(args.json).write_text(json.dumps({"controllers": results, "config": config}, indent=2, default=float))
         print(f"wrote {args.json}")
-    write_requested(args, episodes, ident, seat, config, prog)
+    write_requested(args, {"episodes": episodes, "meta": meta, "signals": seat}, seeds, config, prog)
     return 0
 

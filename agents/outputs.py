@@ -156,28 +156,35 @@ def check_paths(args) -> str | None:
     return None
 
 
-def ident_columns(venv, args) -> dict:
-    """The identifying CSV columns of a controller's run (its environment's settings)."""
+def run_meta(venv, args) -> dict:
+    """What the files need to know of a controller's environment: ``ident`` (the identifying CSV
+    columns), ``control_period`` (s) and ``links`` (suspended links, 0-3)."""
     from .controllers import env_config
 
-    c = env_config(venv).config
-    out = {"axle": c.axle, "load": c.load, "obs_mode": c.obs_mode}
+    face = env_config(venv)
+    c = face.config
+    ident = {"axle": c.axle, "load": c.load, "obs_mode": c.obs_mode}
     if getattr(args, "obs", None) is not None:  # a sensing track, where the command line has one
-        out["obs"] = args.obs
-    out.update(speed_kmh=c.speed_kmh, episode_s=c.episode_s)
-    return out
+        ident["obs"] = args.obs
+    ident.update(speed_kmh=c.speed_kmh, episode_s=c.episode_s)
+    return {"ident": ident, "control_period": float(c.control_period), "links": tuple(face.links)}
 
 
-def write_requested(args, episodes: dict, ident: dict, signals: dict, config: dict, prog: str) -> None:
-    """Write the ``--csv``, ``--export-signals`` and ``--plot`` files the command line asks for."""
+def write_requested(args, run: dict, seeds: list[int], config: dict, prog: str) -> None:
+    """Write the ``--csv``, ``--export-signals`` and ``--plot`` files the command line asks for.
+    ``run``: {"episodes": {controller: run_episodes(...)["episodes"]}, "meta": {controller:
+    :func:`run_meta`}, "signals": {controller: run_episodes(..., record_seat=True)["signals"]}}."""
     import sys
 
+    episodes, meta = run["episodes"], run["meta"]
     if getattr(args, "csv", None):
-        rows = metric_rows(episodes, ident)
+        rows = metric_rows(episodes, {n: m["ident"] for n, m in meta.items()})
         write_csv(args.csv, rows)
-        print(f"wrote {args.csv} ({len(rows)} rows: {len(episodes)} controllers x {len(rows) // max(len(episodes), 1)} terrains)")
+        print(f"wrote {args.csv} ({len(rows)} rows: {len(episodes)} controllers x {len(seeds)} terrains)")
     if not (getattr(args, "export_signals", None) or getattr(args, "plot", None)):
         return
+    signals = {n: signal_set(s, seeds, meta[n]["control_period"], meta[n]["links"])
+               for n, s in (run.get("signals") or {}).items()}
     if not signals:
         print(f"{prog}: warning: the environment reports no seat signals; no --plot / --export-signals file",
               file=sys.stderr)

@@ -28,7 +28,7 @@ def evaluated(tmp_path_factory):
 
 
 def test_csv_one_row_per_controller_and_terrain(evaluated):
-    pd = pytest.importorskip("pandas")
+    import pandas as pd
     df = pd.read_csv(evaluated["csv"])
     doc = json.loads(evaluated["json"].read_text())["controllers"]
     assert len(df) == 3 * 2 and set(df["controller"]) == set(doc) == {"passive", "add", "skyhook"}
@@ -48,7 +48,7 @@ def test_csv_one_row_per_controller_and_terrain(evaluated):
 def test_exported_signals_are_what_the_metrics_say(evaluated):
     from scipy.io import loadmat
 
-    pd = pytest.importorskip("pandas")
+    import pandas as pd
     m = loadmat(evaluated["mat"], simplify_cells=True)
     df = pd.read_csv(evaluated["csv"])
     assert list(m["controllers"]) == ["passive", "add", "skyhook"]
@@ -85,7 +85,7 @@ def test_signal_formats_round_trip(evaluated, tmp_path, ext):
         assert list(z["controllers"]) == list(sets) and list(z["axes"]) == list(AXES)
         np.testing.assert_array_equal(z["add/seat_weighted"], sets["add"]["seat_weighted"])
     else:
-        pd = pytest.importorskip("pandas")
+        import pandas as pd
         df = pd.read_csv(path, float_precision="round_trip")  # the file holds repr(float): exact
         assert len(df) == 3 * 2 * 100
         assert {"aw_z", "au_roll", "acc_x", "ct_link3", "ct_link4"} <= set(df.columns)
