@@ -65,7 +65,8 @@ def _scales(core) -> dict:
     rew = acc ** 2 / core.cfg.a_ref ** 2
     return dict(reward=rew, reward_comfort=rew, reward_rot=rew, reward_travel=rew, reward_rate=rew,
                 rms_weighted=acc, rms_unweighted=acc, a_v=acc, A8=acc, travel_rms=C.SCALE_BAR_ROT,
-                mean_damper_power=power, damper_power=power, bar_rot=C.SCALE_BAR_ROT, seat_acc=acc)
+                mean_damper_power=power, damper_power=power, bar_rot=C.SCALE_BAR_ROT, seat_acc=acc,
+                seat_weighted=acc, seat_unweighted=acc)
 
 
 def _close(a, b, scale, rtol=RTOL, what=""):

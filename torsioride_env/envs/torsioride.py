@@ -140,7 +140,7 @@ class TorsioRideEnv(RideFace, gym.Env):
     | ``obs_mode`` | str | ``"sensors"`` | ``"sensors"`` or ``"state"`` |
     | ``a_ref`` | float | 1.0 | reference acceleration of the reward, m/s^2 |
     | ``w_rot``, ``w_travel``, ``w_rate`` | float | 0.0 | weights of the optional reward terms |
-    | ``render_mode`` | str | None | ``"rgb_array"`` |
+    | ``render_mode`` | str | None | ``"rgb_array"``: ``render()`` returns (360, 640, 3) uint8 frames (envs/render.py) |
     | ``kernel`` | bool | None | True: compiled kernel, False: numpy path; None: ``TORSIORIDE_KERNEL`` (0/1), else the kernel if built |
 
     ## Version History
