@@ -93,6 +93,7 @@ def info_arrays(core: RideCore, terms: dict | None, met: dict) -> dict:
               "bar_rot", "ct_applied", "seat_acc"):
         info[k] = met[k]
     info["travel"], info["stop_hits_link"] = met["travel"], met["stop_hits_link"]
+    info["seat_weighted"], info["seat_unweighted"] = met["seat_iso"][:, :5], met["seat_iso"][:, 5:]
     return info
 
 
@@ -122,7 +123,9 @@ def post_info(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray, n:
             "mean_damper_power": met[:n, MET["mean_damper_power"]], "travel_rms": met[:n, MET["travel_rms"]],
             "lift_off": si["lift"][:n].copy(), "episode_time": st.ep[:n] * core.cfg.control_period,
             "bar_rot": out[:n, core.i_rotc], "ct_applied": st.c_app[:n].copy(), "seat_acc": out[:n, core.i_acc],
-            "travel": travel_info(st, met[:n, MET["travel_rms"]], n), "stop_hits_link": core.stop_hits_link(st, n)}
+            "travel": travel_info(st, met[:n, MET["travel_rms"]], n), "stop_hits_link": core.stop_hits_link(st, n),
+            "seat_weighted": out[:n, core.i_iso0:core.i_iso0 + 5],
+            "seat_unweighted": out[:n, core.i_iso0 + 5:core.i_iso0 + 10]}
 
 
 def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray) -> dict:
@@ -138,7 +141,8 @@ def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray
             "lift_off": bool(si["lift"][0]), "episode_time": int(st.ep[0]) * core.cfg.control_period,
             "bar_rot": o[core.i_rotc], "ct_applied": st.c_app[0].copy(), "seat_acc": o[core.i_acc],
             "travel": {"rms_rad": m[MET["travel_rms"]], "peak_rad": float(st.trav_peak[0]),
-                       "stop_hits": int(st.stop_hits[0].sum())}, "stop_hits_link": core.stop_hits_link(st, 1)[0]}
+                       "stop_hits": int(st.stop_hits[0].sum())}, "stop_hits_link": core.stop_hits_link(st, 1)[0],
+            "seat_weighted": o[core.i_iso0:core.i_iso0 + 5], "seat_unweighted": o[core.i_iso0 + 5:core.i_iso0 + 10]}
 
 
 def info_row(info: dict, i: int) -> dict:
