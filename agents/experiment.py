@@ -13,7 +13,10 @@ Run folder (every file written atomically: temporary file, then rename)::
     model.zip               final (or interrupted) model    vecnormalize.json       its normalisation
     best_model.zip          best on the validation terrains best_vecnormalize.json  its normalisation
     replay_buffer.npz       SAC/TD3 with --save-replay-buffer only
-    evaluations.npz, eval_log.csv, final_eval.json, tb/     logs, the final table, TensorBoard
+    evaluations.npz, eval_log.csv, final_eval.json          logs (eval_log.csv: returns and validation
+                            ride metrics per evaluation), the final table
+    tb/ALGO_N/              TensorBoard events and progress.csv (SB3's logger: train/*, rollout/*,
+                            eval/A8, eval/a_v, eval/rms_w_*, eval/damper_power, ...; agents.ridelog)
     train.lock              held (flock) while a training writes the folder
 
 Terrain seeds: training < 10 000, periodic evaluation 20 000 + k, final table 10 000 + k.
@@ -32,8 +35,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
+from .ridelog import CSV_KEYS, RideEval, ride_logger
 from .runfiles import (Interrupted, RunLock, apply_vecnormalize, atomic_write, atomic_write_json, load_replay_buffer,
                        read_json, read_vecnormalize, save_model, save_replay_buffer, save_vecnormalize)
 from .sb3 import (HYPERPARAMS_DIR, AgentError, build_model, load_hyperparams, make_sb3_vec_env, restore_weights,
@@ -71,6 +75,10 @@ class TrainOptions:
     trust_pickle: bool = False
     command: str = ""
     resume_cfg: dict = field(default_factory=dict)
+    #: hyperparameters as a dict (a tuning trial's, agents.tuning) instead of the file ``hyperparams``
+    #: (then only its label in config.json); ``origin``: where they came from (study, trial), kept
+    hyperparams_dict: dict | None = None
+    origin: dict | None = None
 
 
 # ----------------------------------------------------------------------------- callbacks
@@ -105,23 +113,29 @@ class SaveBest(BaseCallback):
 
 
 class EvalLog(BaseCallback):
-    """``callback_after_eval``: one line per periodic evaluation appended to eval_log.csv."""
+    """``callback_after_eval``: one line per periodic evaluation appended to eval_log.csv (returns,
+    then the validation ride metrics, agents.ridelog.CSV_KEYS; an older file keeps its columns),
+    then the ``hooks`` (callables of the EvalCallback; one returning False stops the training)."""
 
-    def __init__(self, path: Path, t0: float):
+    HEADER = ",".join(("timesteps", "mean_return", "std_return", "best_mean_return", "wall_s") + CSV_KEYS)
+
+    def __init__(self, path: Path, t0: float, hooks: list | None = None):
         super().__init__()
-        self.path, self.t0 = path, t0
+        self.path, self.t0, self.hooks = path, t0, hooks if hooks is not None else []
 
     def _on_step(self) -> bool:
         p = self.parent
-        line = (f"{self.num_timesteps},{p.last_mean_reward:.6g},{np.std(p.evaluations_results[-1]):.6g},"
-                f"{p.best_mean_reward:.6g},{time.time() - self.t0:.1f}\n")
-        old = self.path.read_text() if self.path.exists() else "timesteps,mean_return,std_return,best_mean_return,wall_s\n"
-        atomic_write(self.path, old + line)
-        return True
+        old = self.path.read_text() if self.path.exists() else self.HEADER + "\n"
+        ride = [f"{p.ride_metrics.get(k, float('nan')):.6g}" for k in CSV_KEYS] if old.startswith(self.HEADER) else []
+        line = ",".join([f"{self.num_timesteps}", f"{p.last_mean_reward:.6g}", f"{np.std(p.evaluations_results[-1]):.6g}",
+                         f"{p.best_mean_reward:.6g}", f"{time.time() - self.t0:.1f}", *ride])
+        atomic_write(self.path, old + line + "\n")
+        return all([hook(p) is not False for hook in self.hooks])
 
 
-class ResumableEval(EvalCallback):
-    """EvalCallback that starts from a resumed run's best return and evaluation log."""
+class ResumableEval(RideEval):
+    """EvalCallback (logging the ride metrics, agents.ridelog) that starts from a resumed run's best
+    return and evaluation log."""
 
     def __init__(self, *args, best_mean_reward: float = -np.inf, previous: Path | None = None, **kwargs):
         super().__init__(*args, **kwargs)
@@ -144,6 +158,7 @@ class ExperimentManager:
         self.lock = RunLock(self.out)
         self.signal_flag: dict = {"signal": None}
         self.progress: dict = {}
+        self.eval_hooks: list = []  #: called after each periodic evaluation (EvalLog), e.g. Optuna's reports
 
     # -- configuration
     def setup_experiment(self) -> None:
@@ -172,7 +187,7 @@ class ExperimentManager:
     def _setup_new(self) -> None:
         o = self.opts
         hp_file = o.hyperparams or str(HYPERPARAMS_DIR / f"{o.algo}.yml")
-        hp_raw = load_hyperparams(o.algo, hp_file)
+        hp_raw = dict(o.hyperparams_dict) if o.hyperparams_dict is not None else load_hyperparams(o.algo, hp_file)
         _, run = split_hyperparams(hp_raw, o.algo)
         env_kwargs = {"axle": o.axle, "load": o.load, **run.get("env_kwargs", {})}
         if o.speed_kmh is not None:
@@ -182,7 +197,7 @@ class ExperimentManager:
         timesteps = int(o.timesteps if o.timesteps is not None else float(run.get("n_timesteps", 1e5)))
         self.config = {"algo": o.algo, "axle": o.axle, "load": o.load, "env_id": ENV_ID, "env_kwargs": env_kwargs,
                        "hyperparams": hp_raw, "hyperparams_file": hp_file, "seed": o.seed, "format": FORMAT,
-                       "history": []}
+                       "history": [], **({"origin": o.origin} if o.origin else {})}
         self._settings(run, timesteps)
         self.progress = {"num_timesteps": 0, "n_updates": 0, "episode_num": 0, "target_timesteps": timesteps,
                          "best_mean_reward": -np.inf, "complete": False}
@@ -260,6 +275,7 @@ class ExperimentManager:
     def create_model(self) -> None:
         c = self.config
         self.model = build_model(c, self.train_env, seed=c["seed"], tensorboard_log=str(self.out / "tb"))
+        self.model.set_logger(ride_logger(str(self.out / "tb"), c["algo"], not self.opts.resume))  # + progress.csv
         if self.opts.resume:
             restore_weights(self.model, self.out / "model.zip")
             self.model.num_timesteps = int(self.progress["num_timesteps"])
@@ -286,7 +302,7 @@ class ExperimentManager:
         self.eval_cb = ResumableEval(self.eval_env, n_eval_episodes=c["n_eval_episodes"], eval_freq=every,
                                      best_model_save_path=None, log_path=str(self.out), deterministic=True, verbose=0,
                                      callback_on_new_best=SaveBest(self), callback_after_eval=EvalLog(
-                                         self.out / "eval_log.csv", self.t0),
+                                         self.out / "eval_log.csv", self.t0, self.eval_hooks),
                                      best_mean_reward=float(self.progress["best_mean_reward"]),
                                      previous=self.out / "evaluations.npz" if self.opts.resume else None)
         self.callbacks = CallbackList([self.eval_cb, StopOnSignal(self.signal_flag)])
@@ -330,7 +346,10 @@ class ExperimentManager:
         import stable_baselines3
         import torch
 
+        from .provenance import git_revision, package_version
+
         self.config.update(command=self.opts.command, cwd=os.getcwd(), versions={
+            "torsioride": package_version(), "git": git_revision(),
             "python": platform.python_version(), "stable_baselines3": stable_baselines3.__version__,
             "gymnasium": gymnasium.__version__, "torch": torch.__version__, "numpy": np.__version__})
         atomic_write_json(self.out / "config.json", self.config)

@@ -4,6 +4,8 @@
     torsioride-train --axle front --algo td3 --timesteps 200000 --out runs/td3_front
     torsioride-train --resume runs/sac_both_unloaded_s0                  # continue an interrupted run
     torsioride-train --resume runs/sac_both_unloaded_s0 --timesteps 100000  # train a finished one further
+    torsioride-train --algo ppo --seeds 0-4 --jobs 2              # runs/ppo_both_unloaded_s0 ... _s4
+    torsioride-train --storage runs/tune/x.log --study-name x --trial-id best --seeds 0-4  # a tuned trial
 
 Ctrl-C (SIGINT) or SIGTERM stops after the current step and saves the run (atomically), exit
 status 130 / 143; ``--resume DIR`` then continues it.  A non-empty run folder is refused unless
@@ -28,7 +30,7 @@ from torsioride_env.envs.config import AXLES  # the environment's own lists
 from torsioride_env.params import LOADS
 
 def parse_args(argv, prog: str = "torsioride-train"):
-    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0], allow_abbrev=False,
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 1)[1])
     p.add_argument("--axle", default=None, help="suspended axle(s): front, rear or both (default both)")
     p.add_argument("--algo", default=None, help="sac (default), td3 or ppo")
@@ -54,13 +56,18 @@ def parse_args(argv, prog: str = "torsioride-train"):
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (default 1: on 2 shared cores 1 thread is ~4x faster than 2); BLAS: 1")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--seeds", default=None, help="several run seeds (0-4, 0,3,7): one run folder each, OUT_sSEED")
+    p.add_argument("--jobs", type=int, default=1, help="with --seeds: this many runs at once, in processes (default 1)")
+    p.add_argument("--storage", default=None, help="with --trial-id: the tuning storage (journal file or RDB URL)")
+    p.add_argument("--study-name", default=None, help="with --trial-id: the Optuna study")
+    p.add_argument("--trial-id", default=None, help="train with this trial's hyperparameters (a number, or best)")
     return p.parse_args(argv)
 
 
 def _check_numbers(args) -> str | None:
     for name, v in (("--n-envs", args.n_envs), ("--eval-episodes", args.eval_episodes),
                     ("--final-episodes", args.final_episodes), ("--eval-freq", args.eval_freq),
-                    ("--threads", args.threads)):
+                    ("--threads", args.threads), ("--jobs", args.jobs)):
         if v is not None and v < 1:
             return f"{name} must be >= 1, got {v}"
     if args.timesteps is not None and not (math.isfinite(args.timesteps) and 1 <= args.timesteps < 2**53):
@@ -125,6 +132,16 @@ def check_writable(out: Path) -> str | None:
     return None
 
 
+def pinned(fn, threads: int):
+    """``fn()`` with ``threads`` torch threads and one BLAS thread (the env's small products)."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    torch.set_num_threads(threads)  # the networks are small: 1 thread on 2 shared cores
+    with threadpool_limits(limits=1, user_api="blas"):
+        return fn()
+
+
 def main(argv=None, prog: str = "torsioride-train") -> int:
     """The command line; returns the exit status (errors: one line on stderr, status 2)."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -141,20 +158,21 @@ def main(argv=None, prog: str = "torsioride-train") -> int:
     from .sb3 import AgentError
 
     try:
-        opts, err = _options(args, argv)
-        if err:
-            return fail(err)
-        err = check_writable(opts.out)
-        if err:
-            return fail(err)
-        import torch
-        from threadpoolctl import threadpool_limits
+        many = args.seeds is not None or args.trial_id is not None or bool(args.storage or args.study_name)
+        if not many:  # (several seeds, a tuning trial: agents.multirun)
+            opts, err = _options(args, argv)
+            if err:
+                return fail(err)
+            err = check_writable(opts.out)
+            if err:
+                return fail(err)
+        if many:
+            from .multirun import run_many
 
+            return run_many(args, argv, prog, lambda fn: pinned(fn, args.threads))
         from .experiment import run
 
-        torch.set_num_threads(args.threads)  # the networks are small: 1 thread on 2 shared cores
-        with threadpool_limits(limits=1, user_api="blas"):  # the env's small products: 1 BLAS thread
-            return run(opts, prog)
+        return pinned(lambda: run(opts, prog), args.threads)
     except (AgentError, RunFileError) as e:
         return fail(str(e))
     except ValueError as e:  # bad environment kwargs (the env raises ValueError with the allowed values)

@@ -21,7 +21,8 @@ or a ``SyncVectorEnv``) as an SB3 :class:`~stable_baselines3.common.vec_env.VecE
   terrains.
 * ``infos`` are per-environment dicts holding ``terminal_observation``,
   ``TimeLimit.truncated`` and, at the end of an episode, the episode's ride metrics
-  (``A8``, ``a_v``, ``rms_weighted``) copied from the environment's info.
+  (``A8``, ``a_v``, ``rms_weighted``, ``rms_unweighted``, ``mean_damper_power``, ``travel_rms``
+  and ``travel`` if the environment gives it) copied from the environment's info.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ TRAIN_SEED_LIMIT = 10_000  #: training terrains use seeds < 10 000
 EVAL_SEED_BASE = 10_000  #: evaluate.py / final table: seeds 10 000 + k
 VALID_SEED_BASE = 20_000  #: EvalCallback (model selection) terrains: 20 000 + k
 
-_EPISODE_KEYS = ("A8", "a_v", "rms_weighted", "rms_unweighted")
+_EPISODE_KEYS = ("A8", "a_v", "rms_weighted", "rms_unweighted", "mean_damper_power", "travel_rms", "travel")
 
 
 def _index_info(infos: dict, i: int, keys=_EPISODE_KEYS) -> dict:
@@ -52,7 +53,8 @@ def _index_info(infos: dict, i: int, keys=_EPISODE_KEYS) -> dict:
         if isinstance(v, dict):
             out[k] = {kk: float(np.asarray(vv)[i]) for kk, vv in v.items() if not kk.startswith("_")}
         else:
-            out[k] = float(np.asarray(v)[i])
+            row = np.asarray(v)[i]
+            out[k] = float(row) if row.ndim == 0 else row.astype(float).tolist()
     return out
 
 
