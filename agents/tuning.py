@@ -23,7 +23,7 @@ never the evaluation ones, 10 000 + k): at each periodic evaluation its mean ove
 episodes is reported (``trial.report``) so that the pruner can stop the trial
 (``trial.should_prune`` -> ``optuna.TrialPruned``); the trial's value is the A(8) of the
 evaluation that saved ``best_model.zip`` (best validation return: the model the run delivers).
-User attributes: run folder, host, git revision, package version, seeds (run, sampler), the full
+User attributes: run folder, worker (host:pid), git revision, package version, seeds (run, sampler), the full
 hyperparameters and the environment settings (what ``train.py --trial-id`` retrains).
 
 Samplers are seeded per trial: trial k draws with ``SeedSequence([seed, k])`` (a fresh
@@ -36,6 +36,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import platform
 import signal
 import sys
@@ -76,18 +77,17 @@ def retry_callback(max_retry: int):
 
 def open_storage(spec: str, heartbeat: int = 60, max_retry: int = 2):
     """An Optuna storage: an RDB URL (``scheme://...``, with heartbeat) or a journal file path."""
-    import optuna
-    from optuna.storages import JournalStorage, RDBStorage
+    from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileBackend
 
     if "://" in spec:
         try:
-            return RDBStorage(spec, heartbeat_interval=heartbeat, grace_period=2 * heartbeat,
-                              heartbeat_stale_trial_callback=retry_callback(max_retry))
-        except ModuleNotFoundError as e:
-            raise TuneError(f"storage {_safe_url(spec)}: the database driver is missing ({e.name}); "
-                            "pip install 'torsioride[postgres]'") from None
-        except (optuna.exceptions.OptunaError, ImportError, Exception) as e:  # noqa: BLE001 - SQLAlchemy's many kinds
+            return _rdb(spec, heartbeat, max_retry)
+        except ImportError as e:  # Optuna: "Failed to import DB access module"
+            raise TuneError(f"storage {_safe_url(spec)}: no database driver for this URL ({e}); PostgreSQL: "
+                            "pip install 'torsioride[postgres]' (psycopg 3), or name the driver: "
+                            "postgresql+psycopg2://...") from None
+        except Exception as e:  # noqa: BLE001 - SQLAlchemy's many kinds (no server, bad credentials...)
             raise TuneError(f"cannot open storage {_safe_url(spec)}: {type(e).__name__}: "
                             f"{(str(e).splitlines() or [''])[0][:200]}") from None
     path = Path(spec)
@@ -96,6 +96,28 @@ def open_storage(spec: str, heartbeat: int = 60, max_retry: int = 2):
         return JournalStorage(JournalFileBackend(str(path)))
     except OSError as e:
         raise TuneError(f"cannot open journal file {spec}: {e.strerror or e}") from None
+
+
+def _rdb(url: str, heartbeat: int, max_retry: int, attempts: int = 5):
+    """``RDBStorage`` with heartbeat.  Workers that start together on an empty database race to
+    create Optuna's tables (IntegrityError / ProgrammingError in one of them): retried after a
+    pause that differs between processes, when the tables are there."""
+    import time
+    import warnings
+
+    import optuna
+    from sqlalchemy.exc import IntegrityError, ProgrammingError
+
+    for k in range(attempts):
+        try:
+            with warnings.catch_warnings():  # the heartbeat is "experimental" since Optuna 2.9
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return optuna.storages.RDBStorage(url, heartbeat_interval=heartbeat, grace_period=2 * heartbeat,
+                                                  heartbeat_stale_trial_callback=retry_callback(max_retry))
+        except (IntegrityError, ProgrammingError):
+            if k == attempts - 1:
+                raise
+            time.sleep(0.5 + (os.getpid() % 16) / 10 + k)
 
 
 def _safe_url(url: str) -> str:
@@ -262,7 +284,7 @@ class Objective:
         from .provenance import git_revision, package_version
 
         s = self.s
-        attrs = {"run_dir": str(opts.out.resolve()), "host": platform.node(), "git": git_revision(),
+        attrs = {"run_dir": str(opts.out.resolve()), "worker": f"{platform.node()}:{os.getpid()}", "git": git_revision(),
                  "version": package_version(), "algo": s.algo, "timesteps": s.timesteps,
                  "seeds": {"run": s.seed, "sampler": self.sampler_seeds.get(trial.number)},
                  "env": {"axle": s.axle, "load": s.load, "speed_kmh": s.speed_kmh, "episode_s": s.episode_s},
