@@ -12,6 +12,9 @@
 * :mod:`agents.convert` - old (pickle) run folders to the safe format.
 * :mod:`agents.train_cli`, :mod:`agents.evaluate_cli` - ``torsioride-train`` / ``torsioride-evaluate``
   (``train.py`` / ``evaluate.py`` call them).
+* :mod:`agents.tuning`, :mod:`agents.search_space`, :mod:`agents.tune_cli` - Optuna tuning
+  (``tune.py`` / ``torsioride-tune``); :mod:`agents.multirun` - ``train.py --seeds/--trial-id``;
+  :mod:`agents.ridelog` - the ride metrics in TensorBoard/CSV; :mod:`agents.provenance`.
 
 See docs/agents.md.
 """
