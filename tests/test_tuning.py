@@ -382,3 +382,40 @@ def test_a_worker_with_other_settings_is_refused(files):
     check_study_settings(study, TuneSettings(**{**s.__dict__, "hyperparams_file": "elsewhere/b.yml"}))  # a path
     with pytest.raises(TuneError, match="timesteps=256"):
         check_study_settings(study, TuneSettings(**{**s.__dict__, "timesteps": 512}))
+
+
+def test_preempted_trial_is_saved_queued_again_and_finished(files, tmp_path, monkeypatch, capsys):
+    """SIGTERM during a trial (a pre-empted job): the run is saved, the worker exits 143, the trial
+    is failed and queued again with the same parameters; the next worker finishes it."""
+    import signal as sig
+
+    import optuna
+    from optuna.trial import TrialState
+
+    from agents import tuning
+    from agents.tune_cli import main as tune
+
+    real = tuning.TrialReporter.__call__
+    calls = {"n": 0}
+
+    def term_once(self, eval_cb):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            os.kill(os.getpid(), sig.SIGTERM)  # the handler of ExperimentManager.learn: stop and save
+        return real(self, eval_cb)
+
+    monkeypatch.setattr(tuning.TrialReporter, "__call__", term_once)
+    storage = str(tmp_path / "s.log")
+    args = tune_cmd(files, storage, "pre", 0, tmp_path / "runs")[2:]
+    args[args.index("--n-trials") + 1] = "1"
+    assert tune(args, prog="tune.py") == 128 + sig.SIGTERM
+    study = optuna.load_study(study_name="pre", storage=tuning.open_storage(storage))
+    first, queued = study.get_trials()
+    assert first.state == TrialState.FAIL and first.user_attrs["interrupted"] == "SIGTERM"
+    assert queued.state == TrialState.WAITING and queued.params == first.params
+    assert (Path(first.user_attrs["run_dir"]) / "model.zip").is_file()  # saved when stopped
+    assert "queued again" in capsys.readouterr().out
+    assert tune(args, prog="tune.py") == 0  # the next worker takes the queued trial
+    t = optuna.load_study(study_name="pre", storage=tuning.open_storage(storage)).get_trials()[1]
+    assert t.state == TrialState.COMPLETE and t.params == first.params and t.user_attrs["interrupted"] is None
+    assert t.system_attrs["failed_trial"] == first.number
