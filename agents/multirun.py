@@ -16,6 +16,7 @@ the hyperparameters and environment that trial N (or the best complete trial) of
 from __future__ import annotations
 
 import dataclasses
+import os
 import signal
 import subprocess
 import sys
@@ -140,6 +141,8 @@ def _pump(proc, prefix: str) -> None:
 def run_parallel(argv: list[str], seeds: list[int], folders: list[Path], jobs: int, prog: str) -> int:
     """One ``python -m agents.train_cli`` process per seed, at most ``jobs`` at a time."""
     base = _drop(argv, ("--seeds", "--jobs", "--out", "--seed"))
+    root = str(Path(__file__).resolve().parents[1])  # the children import this copy of agents/
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)}
     queue = list(zip(seeds, folders))
     running: list[tuple[int, subprocess.Popen, threading.Thread]] = []
     status: dict[int, int] = {}
@@ -157,7 +160,8 @@ def run_parallel(argv: list[str], seeds: list[int], folders: list[Path], jobs: i
                 seed, out = queue.pop(0)
                 cmd = [sys.executable, "-m", "agents.train_cli", *base, "--seed", str(seed), "--out", str(out),
                        "--no-progress"]
-                p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
+                p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
+                                     env=env)
                 t = threading.Thread(target=_pump, args=(p, f"[s{seed}]"), daemon=True)
                 t.start()
                 running.append((seed, p, t))
