@@ -19,6 +19,8 @@ evaluation (``eval_log.csv``, the Optuna reports of :mod:`agents.tuning`).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from stable_baselines3.common.callbacks import EvalCallback
 
@@ -83,10 +85,15 @@ class RideEval(EvalCallback):
 def ride_logger(tensorboard_log: str, tb_log_name: str, reset_num_timesteps: bool):
     """SB3's logger of ``learn`` (the same ``tb/<name>_<n>`` folder ``configure_logger`` picks) with
     a CSV output (``progress.csv``) beside the TensorBoard events: every ``logger.record`` key,
-    ``eval/A8`` included, in both.  Pass to ``model.set_logger`` before ``learn``."""
+    ``eval/A8`` included, in both.  A resumed run's earlier ``progress.csv`` is kept as
+    ``progress.K.csv``.  Pass to ``model.set_logger`` before ``learn``."""
     from stable_baselines3.common.logger import make_output_format
     from stable_baselines3.common.utils import configure_logger
 
     logger = configure_logger(0, tensorboard_log, tb_log_name, reset_num_timesteps)
+    csv = Path(logger.dir) / "progress.csv"
+    if csv.exists():  # a resumed run continues in the same folder; SB3's CSV output starts its file anew
+        k = next(k for k in range(1, 10**6) if not (csv.parent / f"progress.{k}.csv").exists())
+        csv.rename(csv.parent / f"progress.{k}.csv")
     logger.output_formats.append(make_output_format("csv", logger.dir))
     return logger

@@ -289,6 +289,12 @@ def test_seeds_in_sequence_and_tensorboard_holds_a8(files, tmp_path, capsys):
 
     prog = pd.read_csv(Path(runs[0]) / "tb" / "ppo_1" / "progress.csv")
     np.testing.assert_allclose(prog["eval/A8"].dropna(), log["A8"], rtol=1e-5)
+    # a resumed run logs on in the same TensorBoard folder; the first CSV log is kept
+    assert train(["--resume", runs[0], "--timesteps", "128", "--final-episodes", "1", "--no-progress"],
+                 prog="train.py") == 0
+    again = pd.read_csv(Path(runs[0]) / "tb" / "ppo_1" / "progress.csv")
+    assert list(again["eval/A8"].dropna().index) and again["time/total_timesteps"].max() == 256
+    assert pd.read_csv(Path(runs[0]) / "tb" / "ppo_1" / "progress.1.csv").equals(prog)
 
 
 @pytest.mark.slow
