@@ -24,9 +24,9 @@ from pathlib import Path
 from torsioride_env.envs.config import AXLES  # the environment's own lists
 from torsioride_env.params import LOADS
 
+from .benchmark import POLICY_ENV_KEYS, policy_env_overrides  # noqa: F401 (POLICY_ENV_KEYS re-exported)
+from .evaluation import eval_seeds, format_table
 from .vec import EVAL_SEED_BASE
-#: environment settings that change what an action or an observation means: a policy is run with its own
-POLICY_ENV_KEYS = ("ct_range", "control_period", "dt", "actuator_lag")
 
 
 def parse_args(argv, prog: str = "torsioride-evaluate"):
@@ -42,10 +42,21 @@ def parse_args(argv, prog: str = "torsioride-evaluate"):
                    help="built-in controller (repeatable, or comma-separated)")
     p.add_argument("--all", action="store_true", help="every built-in controller (and --policy if given)")
     p.add_argument("--seed", type=int, default=0, help="offset of the evaluation terrain seeds (10000 + seed + k)")
-    p.add_argument("--episodes", type=int, default=4, help="number of evaluation terrains (default 4)")
+    p.add_argument("--episodes", type=int, default=16, help="number of evaluation terrains (default 16)")
     p.add_argument("--episode-s", type=float, default=None, help="episode length in s (default: the env's)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the results as JSON")
     p.add_argument("--plot", default=None, metavar="PATH.png", help="seat-acceleration PSDs, passive vs controllers")
+    p.add_argument("--design", default="nominal", metavar="nominal|matched|KEY=VALUE,...",
+                   help="model the model-based controllers are designed on (agents/design.py): the nominal "
+                        "vehicle (default), the evaluated one ('matched'), or nominal values overridden")
+    p.add_argument("--jobs", type=int, default=1, help="processes running groups of controllers (default 1)")
+    p.add_argument("--grid", nargs="?", const="default", default=None, metavar="FILE",
+                   help="generalisation grid: the default cells (agents/grid.py) or a YAML/JSON list of cells")
+    p.add_argument("--runs", action="append", default=None, metavar="[NAME=]GLOB",
+                   help="training run folders (repeatable: one group of seeds each) for --aggregate")
+    p.add_argument("--aggregate", action="store_true", help="rliable aggregate of the --runs groups over seeds")
+    p.add_argument("--baseline", default=None, metavar="NAME",
+                   help="--aggregate: probability of improvement over this group or built-in controller")
     p.add_argument("--trust-pickle", action="store_true",
                    help="allow a policy folder's pickled files (old format: they can run arbitrary code)")
     return p.parse_args(argv)
@@ -61,6 +72,12 @@ def _check_args(args) -> str | None:
     if not (0 <= EVAL_SEED_BASE + args.seed and EVAL_SEED_BASE + args.seed + args.episodes <= 2**32):
         return (f"--seed must be >= {-EVAL_SEED_BASE} (terrain seeds {EVAL_SEED_BASE} + SEED + k are "
                 f"non-negative 32-bit integers), got {args.seed}")
+    if args.jobs < 1:
+        return f"--jobs must be >= 1, got {args.jobs}"
+    if args.aggregate != bool(args.runs):
+        return "--aggregate needs --runs GLOB and --runs needs --aggregate"
+    if args.baseline is not None and not args.aggregate:
+        return "--baseline applies to --aggregate only"
     for name, v in (("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)):
         if v is not None and not (math.isfinite(v) and v > 0):
             return f"{name} must be a finite number > 0, got {v}"
@@ -120,8 +137,8 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
 
 
 def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
-    from .controllers import controller_obs_mode, make_controller
-    from .evaluation import add_changes, eval_seeds, format_table, make_vec_env, run_episodes, summarise
+    from .benchmark import controller_results, run_controllers
+    from .design import parse_design
     from .sb3 import load_policy
 
     base = {"axle": args.axle, "load": args.load}
@@ -130,53 +147,26 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     if args.episode_s is not None:
         base["episode_s"] = args.episode_s
     seeds = eval_seeds(args.episodes, args.seed)
+    design = parse_design(args.design)
+    log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731 - progress on stderr
+    if args.aggregate:
+        from .aggregate import main_aggregate
+        return main_aggregate(args, names if (args.controller or args.all) else ["passive"], base, seeds, design, log)
+    if args.grid is not None:
+        from .grid import main_grid
+        return main_grid(args, names, base, seeds, design, log)
     policy = load_policy(args.policy, args.axle, args.load, trust_pickle=args.trust_pickle) if args.policy else None
-
-    runs = [(n, controller_obs_mode(n)) for n in names]
-    if policy is not None:
-        runs.append(("policy", policy.obs_mode))
-    results, described, seat = {}, {}, {}
-    venvs: dict = {}
+    if policy is not None and policy_env_overrides(policy):
+        print(f"{prog}: note: the policy runs with its training settings {policy_env_overrides(policy)}", file=sys.stderr)
     record = args.plot is not None
-    try:
-        for name, mode in runs:
-            kw = dict(base)
-            if mode is not None:
-                kw["obs_mode"] = mode
-            if name == "policy":  # keep the action/observation semantics the policy was trained with
-                trained = policy.config.get("env_kwargs", {})
-                same = {k: trained[k] for k in POLICY_ENV_KEYS if k in trained}
-                if same:
-                    print(f"{prog}: note: the policy runs with its training settings {same}", file=sys.stderr)
-                    kw.update(same)
-            key = json.dumps(kw, sort_keys=True, default=str)
-            if key not in venvs:
-                venvs[key] = make_vec_env(len(seeds), **kw)
-            venv = venvs[key]
-            if name == "policy":
-                policy.check_env(venv)
-                ctrl = policy
-            else:
-                ctrl = make_controller(name, venv)
-            res = run_episodes(ctrl, kw, seeds, record_seat=record, venv=venv)
-            results[name] = summarise(res["episodes"])
-            described[name] = ctrl.describe()
-            if record and "seat" in res:
-                seat[name] = res["seat"]
-            cfg_env = venv
-    finally:
-        for v in venvs.values():
-            v.close()
-    add_changes(results)
-    for n, d in described.items():
-        results[n]["controller"] = d
-    from .controllers import env_config
-    c = env_config(cfg_env).config  # the environment's public face
+    run = run_controllers(names, base, seeds, policy, design, record_seat=record, jobs=args.jobs, log=log)
+    results = controller_results(run)
+    c = run["config"]  # the environment's validated configuration
     config = {"axle": args.axle, "load": args.load, "speed_kmh": c.speed_kmh,
-              "episodes": args.episodes, "seeds": seeds, "env_kwargs": base, "episode_s": c.episode_s,
-              "control_period": c.control_period, "actuator_lag": c.actuator_lag,
-              "ct_range": c.ct_range, "envs": [json.loads(k) for k in sorted(venvs)],
-              "policy": args.policy}
+              "episodes": args.episodes, "seeds": seeds, "terrain_seeds": seeds, "env_kwargs": base,
+              "episode_s": c.episode_s, "control_period": c.control_period, "actuator_lag": c.actuator_lag,
+              "ct_range": c.ct_range, "envs": run["envs"], "policy": args.policy, "design": design,
+              "statistics": STATISTICS_NOTE}
     print(f"TorsioRide-v0 axle={args.axle} load={args.load}, {args.episodes} evaluation terrains "
           f"(seeds {seeds[0]}..{seeds[-1]})")
     print(format_table(results))
@@ -184,12 +174,19 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
         Path(args.json).write_text(json.dumps({"controllers": results, "config": config}, indent=2, default=float))
         print(f"wrote {args.json}")
     if args.plot:
+        seat = run["seat"]
         if not seat:
             print(f"{prog}: warning: the environment reports no seat acceleration signal; no plot", file=sys.stderr)
         else:
             plot_psd(seat, float(config["control_period"] or 0.01), args.plot, config)
             print(f"wrote {args.plot}")
     return 0
+
+
+#: what the statistics of the JSON are (written into its config)
+STATISTICS_NOTE = ("A8: rms over the terrains (A(8) of the concatenated record); A8_ci: 95 % BCa bootstrap over "
+                   "terrains; change_vs_passive: 100 (A8 / A8_passive - 1), terrains resampled in pairs; gap_closed: "
+                   "(A8_passive - A8) / (A8_passive - A8_bound), null without bound; seeded (agents.benchmark.STATS_SEED)")
 
 
 def plot_psd(seat: dict, dt: float, path: str, config: dict) -> None:

@@ -289,7 +289,8 @@ def agent_to_env_action(u, action_param: str = "affine", ct_range=DEFAULT_CT_RAN
 class ActionMap:
     """Agent output -> environment action for one environment (binds the residual's base law)."""
 
-    def __init__(self, action_param: str, env, ct_range=DEFAULT_CT_RANGE, residual_span: float | None = None):
+    def __init__(self, action_param: str, env, ct_range=DEFAULT_CT_RANGE, residual_span: float | None = None,
+                 design_env=None):  # design_env: the residual's base law is designed on it (agents.design)
         self.action_param = action_param or "affine"
         self.ct_range = tuple(ct_range)
         self.residual_span = RESIDUAL_SPAN if residual_span is None else float(residual_span)
@@ -299,7 +300,7 @@ class ActionMap:
         if self.action_param.startswith("residual:"):
             from .controllers import make_controller
 
-            self.base = make_controller(self.action_param.split(":", 1)[1], env)
+            self.base = make_controller(self.action_param.split(":", 1)[1], env if design_env is None else design_env)
         elif self.action_param not in ("affine", "log_ratio"):
             raise AgentError(f"unknown action_param {action_param!r}; allowed: {ACTION_PARAMS}")
 
@@ -522,8 +523,9 @@ class PolicyController(Controller):
         except Exception as e:  # noqa: BLE001
             raise AgentError(f"corrupt normalisation file {path}: {type(e).__name__}") from None
 
-    def check_env(self, env) -> None:
-        """Raise AgentError if the policy's observation/action shapes do not match ``env``."""
+    def check_env(self, env, design_env=None) -> None:
+        """Raise AgentError if the policy's observation/action shapes do not match ``env``; a residual's
+        base law is designed on ``design_env`` (default ``env``; see agents.design)."""
         osp = getattr(env, "single_observation_space", None) or env.observation_space
         a_dim = env_action_dim(env)
         mo, ma = self.model.observation_space.shape, self.model.action_space.shape
@@ -537,7 +539,7 @@ class PolicyController(Controller):
                 f"{ma} (axle={trained.get('axle', '?')}, obs_mode={trained.get('obs_mode', '?')}), the environment "
                 f"(axle={u.config.axle}) has observation {osp.shape} and action ({a_dim},)")
         self._amap = ActionMap(self.action_param, env, self.config.get("env_kwargs", {}).get("ct_range", DEFAULT_CT_RANGE),
-                               self.residual_span)
+                               self.residual_span, design_env)
 
     def describe(self):
         return {"name": "policy", "path": str(self.model_path), "algo": self.algo,

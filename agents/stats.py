@@ -14,7 +14,15 @@ Units: A(8) values in m/s^2; relative changes in % (negative = better than the b
     (a ratio of means over the terrains, which stays finite where one terrain's gap is
     small), with the bootstrap interval of the triplets resampled together;
   - :func:`terrain_summary` - the JSON block of every controller (``per_terrain``, ``A8``,
-    ``A8_ci``, ``change_vs_passive``, ``gap_closed``).
+    ``A8_ci``, ``change_vs_passive``, ``gap_closed``; ``gap_closed`` is None with a
+    ``gap_closed_reason`` when the bound was not evaluated or is not below passive everywhere).
+
+  Each of them takes ``agg``: the statistic over terrains, ``"mean"`` (arithmetic; the default)
+  or ``"rms"`` (``sqrt(mean(A8_k^2))``, the A(8) of the concatenated record, which is what
+  ``evaluate.py`` prints as a controller's A(8)).  With ``agg="rms"`` the paired change is
+  ``100 (rms(ctrl) / rms(base) - 1)`` and the gap closed ``(rms p - rms c) / (rms p - rms b)``, so the
+  interval brackets exactly the number printed beside it; with ``"mean"`` the change is the mean of
+  the per-terrain changes and the gap the ratio of sums.
 
 * Over training seeds (runs x terrains, rliable's convention of runs x tasks):
   :func:`aggregate_runs` - the interquartile mean (IQM) with rliable's stratified bootstrap
@@ -66,32 +74,63 @@ def _mean(x, axis=-1):
     return np.mean(x, axis=axis)
 
 
-def mean_ci(values, rng: np.random.Generator, level: float = LEVEL, n_resamples: int = N_RESAMPLES) -> dict:
-    """``{"mean", "ci": [lo, hi] or None (one value), "n"}`` of the values (e.g. A(8) per terrain)."""
+def _rms(x, axis=-1):
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+#: statistics over terrains (``agg``)
+AGGREGATES = {"mean": _mean, "rms": _rms}
+
+
+def _agg(agg: str):
+    if agg not in AGGREGATES:
+        raise ValueError(f"agg must be one of {tuple(AGGREGATES)}, got {agg!r}")
+    return AGGREGATES[agg]
+
+
+def mean_ci(values, rng: np.random.Generator, level: float = LEVEL, n_resamples: int = N_RESAMPLES,
+            agg: str = "mean") -> dict:
+    """``{"mean", "ci": [lo, hi] or None (one value), "n"}`` of the values (e.g. A(8) per terrain);
+    ``mean`` is the statistic ``agg`` (the arithmetic mean, or the rms with ``agg="rms"``)."""
     v = _vec(values, "values")
-    return {"mean": float(v.mean()), "ci": _interval((v,), _mean, rng, False, level, n_resamples), "n": int(v.size)}
+    f = _agg(agg)
+    return {"mean": float(f(v)), "ci": _interval((v,), f, rng, False, level, n_resamples), "n": int(v.size)}
 
 
 def paired_change(ctrl, base, rng: np.random.Generator, level: float = LEVEL,
-                  n_resamples: int = N_RESAMPLES) -> dict:
+                  n_resamples: int = N_RESAMPLES, agg: str = "mean") -> dict:
     """Relative change of ``ctrl`` against ``base`` on the same terrains, in %:
-    ``{"mean", "ci", "per_terrain"}`` with per_terrain ``100 (ctrl / base - 1)``."""
+    ``{"mean", "ci", "per_terrain"}`` with per_terrain ``100 (ctrl / base - 1)``; ``mean`` their
+    mean (``agg="mean"``) or ``100 (rms(ctrl) / rms(base) - 1)`` (``agg="rms"``, terrains resampled
+    in pairs)."""
     c, b = _vec(ctrl, "ctrl"), _vec(base, "base")
     if c.shape != b.shape:
         raise ValueError(f"ctrl and base must be on the same terrains, got {c.size} and {b.size} values")
     if np.any(b <= 0):
         raise ValueError("base values must be > 0 (A(8), m/s^2)")
     d = 100.0 * (c / b - 1.0)
-    return {"mean": float(d.mean()), "ci": _interval((d,), _mean, rng, False, level, n_resamples),
+    if _agg(agg) is _mean:
+        return {"mean": float(d.mean()), "ci": _interval((d,), _mean, rng, False, level, n_resamples),
+                "per_terrain": d.tolist()}
+    return {"mean": float(_rms_change(c, b)), "ci": _interval((c, b), _rms_change, rng, True, level, n_resamples),
             "per_terrain": d.tolist()}
+
+
+def _rms_change(c, b, axis=-1):
+    return 100.0 * (_rms(c, axis) / _rms(b, axis) - 1.0)
 
 
 def _gap(p, c, b, axis=-1):
     return (p - c).sum(axis=axis) / (p - b).sum(axis=axis)
 
 
+def _gap_rms(p, c, b, axis=-1):
+    rp = _rms(p, axis)
+    return (rp - _rms(c, axis)) / (rp - _rms(b, axis))
+
+
 def gap_closed(ctrl, passive, bound, rng: np.random.Generator, level: float = LEVEL,
-               n_resamples: int = N_RESAMPLES) -> dict:
+               n_resamples: int = N_RESAMPLES, agg: str = "mean") -> dict:
     """Fraction of the passive -> bound gap closed: ``{"mean", "ci", "per_terrain"}``, ``mean`` =
     (sum passive - sum ctrl) / (sum passive - sum bound) over the terrains (paired bootstrap of the
     terrain triplets); ``per_terrain`` the same ratio on each terrain."""
@@ -100,29 +139,41 @@ def gap_closed(ctrl, passive, bound, rng: np.random.Generator, level: float = LE
         raise ValueError("ctrl, passive and bound must be on the same terrains")
     if not np.all(p - b > 0):
         raise ValueError("the bound must be below passive on every terrain (gap > 0)")
-    return {"mean": float(_gap(p, c, b)), "ci": _interval((p, c, b), _gap, rng, True, level, n_resamples),
+    g = _gap if _agg(agg) is _mean else _gap_rms
+    return {"mean": float(g(p, c, b)), "ci": _interval((p, c, b), g, rng, True, level, n_resamples),
             "per_terrain": ((p - c) / (p - b)).tolist()}
 
 
 def terrain_summary(per_terrain: dict, rng: np.random.Generator, passive: str = "passive",
-                    bound: str | None = "bound", level: float = LEVEL, n_resamples: int = N_RESAMPLES) -> dict:
+                    bound: str | None = "bound", level: float = LEVEL, n_resamples: int = N_RESAMPLES,
+                    agg: str = "mean") -> dict:
     """The statistics block of every controller from ``{name: A8 per terrain}`` (same terrain order).
 
-    Keys per controller: ``per_terrain``, ``A8`` (mean over terrains), ``A8_ci``, and when the
-    baselines are present ``change_vs_passive`` ({mean, ci}, %) and ``gap_closed`` ({mean, ci})."""
+    Keys per controller: ``per_terrain``, ``A8`` (the statistic ``agg`` over terrains), ``A8_ci``,
+    and when passive is present ``change_vs_passive`` ({mean, ci}, %) and ``gap_closed`` ({mean,
+    ci}, or None with ``gap_closed_reason`` when the bound is missing or not below passive on every
+    terrain)."""
     out = {}
     p = per_terrain.get(passive)
     b = per_terrain.get(bound) if bound else None
+    reason = None
+    if b is None:
+        reason = f"{bound or 'the bound'!s} was not evaluated (add it to the controllers)"
+    elif p is not None and not np.all(_vec(p, passive) - _vec(b, bound) > 0):
+        reason = f"{bound} is not below {passive} on every terrain"
     for name, vals in per_terrain.items():
         v = _vec(vals, name)
-        m = mean_ci(v, rng, level, n_resamples)
+        m = mean_ci(v, rng, level, n_resamples, agg)
         rec = {"per_terrain": v.tolist(), "A8": m["mean"], "A8_ci": m["ci"]}
         if p is not None:
-            ch = paired_change(v, p, rng, level, n_resamples)
+            ch = paired_change(v, p, rng, level, n_resamples, agg)
             rec["change_vs_passive"] = {"mean": ch["mean"], "ci": ch["ci"]}
-            if b is not None:
-                gc = gap_closed(v, p, b, rng, level, n_resamples)
+            if reason is None:
+                gc = gap_closed(v, p, b, rng, level, n_resamples, agg)
                 rec["gap_closed"] = {"mean": gc["mean"], "ci": gc["ci"]}
+            else:
+                rec["gap_closed"] = None
+                rec["gap_closed_reason"] = reason
         out[name] = rec
     return out
 

@@ -250,3 +250,36 @@ def write_param_file(path: str | Path, values: Mapping[str, float], sources: Map
 
 def as_dict(p: VehicleParams) -> dict[str, Any]:
     return {n: getattr(p, n) for n in PARAM_NAMES}
+
+
+#: units of the parameters :func:`perturbed_params` may scale: masses, inertias, stiffnesses, dampings
+_PERTURBABLE_UNITS = ("kg", "kg m^2", "N/m", "N s/m", "N m/rad", "N m s/rad")
+#: never perturbed: the nominal damping of the torsion bars is the semi-active damper's setting (the
+#: passive reference and the unit of the action), not an uncertain plant parameter
+_NOT_PERTURBED = ("Ct_f", "Ct_r")
+
+
+def perturbable_names(load: str = "unloaded") -> tuple[str, ...]:
+    """The *identified* (``source`` "identified ...") masses, inertias, stiffnesses and dampings of
+    a load case, in :data:`PARAM_NAMES` order, without the bars' nominal damping Ct.  Geometry is
+    left out: a +-15 % change of a track or a link position is another vehicle and can break the
+    layout constraints of :class:`VehicleParams`; terrain parameters belong to the road."""
+    e = param_entries(load)
+    return tuple(n for n in PARAM_NAMES if n in e and e[n].source.startswith("identified")
+                 and UNITS[n] in _PERTURBABLE_UNITS and n not in _NOT_PERTURBED)
+
+
+def perturbed_params(p: VehicleParams, rng, spread: float = 0.15,
+                     names: tuple[str, ...] | None = None) -> VehicleParams:
+    """A copy of ``p`` with every parameter in ``names`` (default :func:`perturbable_names` of
+    ``p.name``) multiplied by an independent factor uniform in ``[1 - spread, 1 + spread]`` drawn
+    from the ``numpy.random.Generator`` ``rng`` (in ``names`` order: the same seed gives the same
+    vehicle).  Model-uncertainty cells of the generalisation grid (``evaluate.py --grid``)."""
+    if not (isinstance(spread, (int, float)) and 0.0 <= spread < 1.0):
+        raise ValueError(f"spread must be a fraction in [0, 1), got {spread!r}")
+    names = perturbable_names(p.name if p.name in LOADS else "unloaded") if names is None else tuple(names)
+    unknown = [n for n in names if n not in PARAM_NAMES]
+    if unknown:
+        raise ValueError(f"unknown parameters {unknown}")
+    f = rng.uniform(1.0 - spread, 1.0 + spread, len(names))
+    return p.replace(**{n: getattr(p, n) * float(k) for n, k in zip(names, f)})

@@ -59,6 +59,8 @@ class RideConfig:
     w_rot: float = 0.0
     w_travel: float = 0.0
     w_rate: float = 0.0
+    params_seed: int | None = None
+    params_spread: float = 0.15
 
     def __post_init__(self):
         if self.axle not in AXLES:
@@ -105,6 +107,11 @@ class RideConfig:
         set_("a_ref", _num("a_ref", self.a_ref, 0.0, None, lo_open=True, allowed=" (> 0, m/s^2)"))
         for k in ("w_rot", "w_travel", "w_rate"):
             set_(k, _num(k, getattr(self, k), 0.0, None, allowed=" (>= 0)"))
+        if self.params_seed is not None:  # model-uncertainty cells: params.perturbed_params
+            if isinstance(self.params_seed, bool) or int(self.params_seed) != self.params_seed or self.params_seed < 0:
+                raise ValueError(f"params_seed must be a non-negative integer or None, got {self.params_seed!r}")
+            set_("params_seed", int(self.params_seed))
+        set_("params_spread", _num("params_spread", self.params_spread, 0.0, 0.99, allowed=" (fraction in [0, 0.99])"))
 
     @property
     def lag_weights(self) -> tuple[float, float]:

@@ -39,7 +39,7 @@ import numpy as np
 
 from .. import iso2631, terrain
 from ..model import COORDS, SEAT_OUTPUTS, assemble
-from ..params import load_params
+from ..params import load_params, perturbed_params
 from ..simulate import DiscreteRide, quasi_static_state
 from ..terrain_stream import TerrainStream
 from ..spectral import EXPOSURE_HOURS
@@ -115,6 +115,8 @@ class RideCore(FusedSteps, RideTask):
         self.cfg = cfg
         self.kernel = resolve_kernel(kernel, HAVE_KERNEL)
         p = load_params(cfg.load)
+        if cfg.params_seed is not None:  # a seeded +-params_spread vehicle (params.perturbed_params)
+            p = perturbed_params(p, np.random.default_rng(cfg.params_seed), cfg.params_spread)
         self.params = p
         self.model = assemble(p, cfg.axle)
         rough = cfg.roughness

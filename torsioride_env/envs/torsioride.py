@@ -138,6 +138,8 @@ class TorsioRideEnv(RideFace, gym.Env):
     | ``obs_mode`` | str | ``"sensors"`` | ``"sensors"`` or ``"state"`` |
     | ``a_ref`` | float | 1.0 | reference acceleration of the reward, m/s^2 |
     | ``w_rot``, ``w_travel``, ``w_rate`` | float | 0.0 | weights of the optional reward terms |
+    | ``params_seed`` | int | None | seed of a perturbed vehicle: every identified mass, inertia, stiffness and damping (not Ct) times U(1 - spread, 1 + spread) (``params.perturbed_params``); None: the identified vehicle |
+    | ``params_spread`` | float | 0.15 | relative half-width of that perturbation |
     | ``render_mode`` | str | None | ``"rgb_array"`` |
     | ``kernel`` | bool | None | True: compiled kernel, False: numpy path; None: ``TORSIORIDE_KERNEL`` (0/1), else the kernel if built |
 
@@ -150,12 +152,13 @@ class TorsioRideEnv(RideFace, gym.Env):
     def __init__(self, axle="both", load="unloaded", speed_kmh=5.0, roughness=1.0, control_period=0.01,
                  dt=0.005, episode_s=30.0, preroll_s=5.0, ct_range=DEFAULT_CT_RANGE, actuator_lag=0.015,
                  obs_mode="sensors", a_ref=1.0, w_rot=0.0, w_travel=0.0, w_rate=0.0, render_mode=None,
-                 kernel=None):
+                 kernel=None, params_seed=None, params_spread=0.15):
         self.config = RideConfig(axle=axle, load=load, speed_kmh=speed_kmh, roughness=roughness,
                                  control_period=control_period, dt=dt, episode_s=episode_s, preroll_s=preroll_s,
                                  ct_range=tuple(ct_range) if np.ndim(ct_range) == 1 else ct_range,
                                  actuator_lag=actuator_lag, obs_mode=obs_mode, a_ref=a_ref, w_rot=w_rot,
-                                 w_travel=w_travel, w_rate=w_rate)
+                                 w_travel=w_travel, w_rate=w_rate, params_seed=params_seed,
+                                 params_spread=params_spread)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
