@@ -49,7 +49,7 @@ def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, desi
     from .evaluation import make_vec_env, run_episodes
 
     runs = [(n, controller_obs_mode(n)) for n in names] + ([("policy", policy.obs_mode)] if policy else [])
-    out = {"episodes": {}, "described": {}, "seat": {}}
+    out = {"episodes": {}, "described": {}, "seat": {}, "controllers": {}}  # controllers: the objects (not JSON)
     venvs: dict = {}
     try:
         for name, mode in runs:
@@ -78,6 +78,7 @@ def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, desi
             res = run_episodes(ctrl, kw, seeds, record_seat=record_seat, venv=venv)
             out["episodes"][name] = res["episodes"]
             out["described"][name] = ctrl.describe()
+            out["controllers"][name] = ctrl
             if record_seat and "seat" in res:
                 out["seat"][name] = res["seat"]
             if log:
@@ -108,6 +109,7 @@ def _worker(args):
     with threadpool_limits(limits=1, user_api="blas"):
         r = run_controllers(names, env_kwargs, seeds, None, design, record_seat, 1)
     r["config"] = None  # (the parent has its own)
+    r["controllers"] = {}
     return r
 
 
@@ -132,7 +134,7 @@ def _run_parallel(names, env_kwargs, seeds, policy, design, record_seat, jobs, l
         futs = [ex.submit(_worker, (g, env_kwargs, seeds, design, record_seat)) for g in rest]
         first = run_controllers(own, env_kwargs, seeds, policy, design, record_seat, 1, log)
         parts = [first] + [f.result() for f in futs]
-    out = {"episodes": {}, "described": {}, "seat": {}, "config": first["config"]}
+    out = {"episodes": {}, "described": {}, "seat": {}, "config": first["config"], "controllers": first["controllers"]}
     envs = {}
     for p in parts:
         for k in ("episodes", "described", "seat"):

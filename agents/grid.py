@@ -1,0 +1,188 @@
+"""Generalisation grid (issue 12, §4): every chosen controller over operating and model-uncertainty cells.
+
+    evaluate.py --axle both --controller passive,skyhook,clipped_lqr --grid [FILE] [--json PATH] [--jobs 2]
+
+A cell sets some of the environment's plant/operating arguments; the others keep the evaluation's
+(``--load``, ``--speed-kmh``) or the environment's defaults.  Keys of a cell:
+
+=================  ===========================================================  =========
+key                meaning                                                       unit
+=================  ===========================================================  =========
+``speed_kmh``      forward speed (the factor: 3, 5, 8, 12)                       km/h
+``load``           ``unloaded`` / ``loaded`` (payload parameter set)              -
+``roughness``      multiplier of the identified terrain PSD level (0.5, 1, 2)    -
+``params_seed``    seed of a +-``params_spread`` (default 15 %) perturbation of  -
+                   the identified masses, inertias, stiffnesses and dampings
+                   (:func:`torsioride_env.params.perturbed_params`); null: none
+``params_spread``  relative half-width of that perturbation                      -
+``actuator_lag``   first-order lag of the damper (5, 15, 30 ms); or ``lag_ms``   s
+=================  ===========================================================  =========
+
+:data:`DEFAULT_CELLS` (13 cells): the nominal cell (5 km/h, unloaded, roughness 1, the identified
+vehicle, 15 ms), each factor varied alone (speed 3, 8, 12; loaded; roughness 0.5, 2; three
+perturbed vehicles, seeds 1-3; lag 5, 30 ms) and the hard corner (12 km/h, loaded, roughness 2,
+perturbed seed 1, 30 ms).  ``FILE`` (YAML or JSON) is a list of cells, or ``full``: the whole
+factorial 4 x 2 x 3 x 2 (identified / perturbed seed 1) x 3 = 144 cells.
+
+Every cell runs on the same terrain seeds.  Model-based controllers are designed once on the
+nominal model (:mod:`agents.design`; ``--design`` overrides) and are never re-designed with a
+cell's parameters: every cell builds them from the same nominal design environment, so their gains
+are the same in every cell (tests/test_grid.py checks the LQR gain).
+
+JSON: ``{"grid": [{"cell": {...}, "controllers": {name: the per-controller block of evaluate.py}}],
+"config": {...}}``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import sys
+import time
+from pathlib import Path
+
+CELL_KEYS = ("speed_kmh", "load", "roughness", "params_seed", "params_spread", "actuator_lag")
+NOMINAL_CELL = {"speed_kmh": 5.0, "load": "unloaded", "roughness": 1.0, "params_seed": None, "actuator_lag": 0.015}
+SPEEDS = (3.0, 5.0, 8.0, 12.0)
+LOADS = ("unloaded", "loaded")
+ROUGHNESS = (0.5, 1.0, 2.0)
+PARAMS_SEEDS = (None, 1)
+LAGS = (0.005, 0.015, 0.030)
+
+
+def _one_at_a_time() -> list[dict]:
+    cells = [dict(NOMINAL_CELL)]
+    for key, values in (("speed_kmh", (3.0, 8.0, 12.0)), ("load", ("loaded",)), ("roughness", (0.5, 2.0)),
+                        ("params_seed", (1, 2, 3)), ("actuator_lag", (0.005, 0.030))):
+        cells += [dict(NOMINAL_CELL, **{key: v}) for v in values]
+    cells.append({"speed_kmh": 12.0, "load": "loaded", "roughness": 2.0, "params_seed": 1, "actuator_lag": 0.030})
+    return cells
+
+
+#: the documented default subset (13 cells)
+DEFAULT_CELLS = tuple(_one_at_a_time())
+
+
+def full_cells() -> list[dict]:
+    return [dict(zip(("speed_kmh", "load", "roughness", "params_seed", "actuator_lag"), c))
+            for c in itertools.product(SPEEDS, LOADS, ROUGHNESS, PARAMS_SEEDS, LAGS)]
+
+
+def check_cell(cell) -> dict:
+    """A validated cell (``lag_ms`` turned into ``actuator_lag`` in s); ValueError on a bad one."""
+    if not isinstance(cell, dict) or not cell:
+        raise ValueError(f"a grid cell must be a non-empty mapping of {', '.join(CELL_KEYS)}, got {cell!r}")
+    c = dict(cell)
+    if "lag_ms" in c:
+        if "actuator_lag" in c:
+            raise ValueError(f"grid cell {cell!r}: give lag_ms or actuator_lag, not both")
+        c["actuator_lag"] = float(c.pop("lag_ms")) / 1000.0
+    bad = set(c) - set(CELL_KEYS)
+    if bad:
+        raise ValueError(f"grid cell {cell!r}: unknown keys {sorted(bad)}; allowed: {', '.join(CELL_KEYS)}, lag_ms")
+    from torsioride_env.envs.config import RideConfig
+
+    RideConfig(**c)  # the environment's own validation (ranges, load names, seeds)
+    return c
+
+
+def read_cells(spec: str) -> list[dict]:
+    """The cells of ``--grid [FILE]``: "default", "full", or a YAML/JSON file holding a list of cells."""
+    if spec == "default":
+        cells = [dict(c) for c in DEFAULT_CELLS]
+    elif spec == "full":
+        cells = full_cells()
+    else:
+        path = Path(spec)
+        if not path.is_file():
+            raise ValueError(f"grid file {spec!r} not found (or give no FILE for the default cells, 'full' for all)")
+        text = path.read_text()
+        if path.suffix.lower() == ".json":
+            cells = json.loads(text)
+        else:
+            import yaml
+
+            cells = yaml.safe_load(text)
+        if isinstance(cells, dict) and "cells" in cells:
+            cells = cells["cells"]
+        if not isinstance(cells, list) or not cells:
+            raise ValueError(f"grid file {spec!r} must hold a non-empty list of cells")
+    return [check_cell(c) for c in cells]
+
+
+def _cell_worker(args):
+    names, kw, seeds, design = args
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    from .benchmark import controller_results, run_controllers
+
+    torch.set_num_threads(1)
+    with threadpool_limits(limits=1, user_api="blas"):
+        run = run_controllers(names, kw, seeds, None, design)
+    return controller_results(run), run["envs"]
+
+
+def run_grid(names, base: dict, cells: list[dict], seeds: list[int], design="nominal", jobs: int = 1,
+             log=None) -> list[dict]:
+    """``[{"cell", "controllers", "seconds"}]``, one entry per cell (``base``: the evaluation's env kwargs)."""
+    tasks = [(list(names), {**base, **cell}, seeds, design) for cell in cells]
+    out = []
+    t0 = time.perf_counter()
+    if jobs > 1 and len(cells) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as ex:
+            results = ex.map(_cell_worker, tasks)
+            for i, (cell, (res, envs)) in enumerate(zip(cells, results)):
+                out.append({"cell": cell, "controllers": res, "envs": envs})
+                if log:
+                    log(f"cell {i + 1}/{len(cells)} {cell} done ({time.perf_counter() - t0:.0f} s)")
+        return out
+    for i, (cell, task) in enumerate(zip(cells, tasks)):
+        res, envs = _cell_worker(task)
+        out.append({"cell": cell, "controllers": res, "envs": envs})
+        if log:
+            log(f"cell {i + 1}/{len(cells)} {cell} done ({time.perf_counter() - t0:.0f} s)")
+    return out
+
+
+def format_grid(grid: list[dict]) -> str:
+    """Change of A(8) against passive (%) per cell and controller, with the paired 95 % interval."""
+    names = [n for n in grid[0]["controllers"] if n != "passive"]
+    head = f"{'cell':<58}{'passive A(8)':>13}" + "".join(f"{n:>24}" for n in names)
+    lines = [head, "-" * len(head)]
+    for g in grid:
+        c = g["cell"]
+        label = ", ".join(f"{k}={v}" for k, v in c.items())
+        row = f"{label[:57]:<58}{g['controllers']['passive']['A8']:>13.4f}"
+        for n in names:
+            ch = g["controllers"][n]["change_vs_passive"]
+            ci = ch["ci"]
+            row += (f"{ch['mean']:>+8.1f} [{ci[0]:+.1f},{ci[1]:+.1f}]" if ci else f"{ch['mean']:>+8.1f}").rjust(24)
+        lines.append(row)
+    lines.append("change of A(8) against passive in the same cell, %, [paired 95 % bootstrap interval over terrains]")
+    return "\n".join(lines)
+
+
+def main_grid(args, names, base: dict, seeds: list[int], design, log) -> int:
+    """``evaluate.py --grid``: run, print the table, write the JSON."""
+    if args.policy is not None:
+        raise ValueError("--grid runs built-in controllers only (no --policy yet)")
+    cells = read_cells(args.grid)
+    log(f"grid: {len(cells)} cells x {len(names)} controllers x {len(seeds)} terrains, axle={args.axle}")
+    t0 = time.perf_counter()
+    grid = run_grid(names, base, cells, seeds, design, jobs=args.jobs, log=log)
+    wall = time.perf_counter() - t0
+    print(f"TorsioRide-v0 generalisation grid, axle={args.axle}, {len(seeds)} terrains (seeds {seeds[0]}..{seeds[-1]}), "
+          f"controllers designed on: {design}")
+    print(format_grid(grid))
+    print(f"{len(cells)} cells in {wall:.0f} s")
+    if args.json:
+        config = {"axle": args.axle, "env_kwargs": base, "terrain_seeds": seeds, "episodes": len(seeds),
+                  "design": design, "cells": cells, "wall_s": round(wall, 1), "jobs": args.jobs}
+        Path(args.json).write_text(json.dumps({"grid": grid, "config": config}, indent=2, default=float))
+        print(f"wrote {args.json}")
+    sys.stdout.flush()
+    return 0
