@@ -29,13 +29,11 @@ Units: A(8) values in m/s^2; relative changes in % (negative = better than the b
   interval and the probability of improvement over a named baseline.  The score is "higher is
   better": :func:`improvement_score` turns A(8) into ``1 - A8 / A8_passive`` per terrain.
 
-All randomness comes from the ``numpy.random.Generator`` passed in (rliable needs a legacy
-``RandomState``, seeded from that generator).
+All randomness comes from the ``numpy.random.Generator`` passed in.
 """
 
 from __future__ import annotations
 
-import contextlib
 import warnings
 
 import numpy as np
@@ -192,24 +190,6 @@ def improvement_score(a8, a8_passive) -> np.ndarray:
     return 1.0 - a / p
 
 
-def _random_state(rng: np.random.Generator) -> np.random.RandomState:
-    return np.random.RandomState(int(rng.integers(2 ** 32)))
-
-
-@contextlib.contextmanager
-def _global_numpy_seed(rng: np.random.Generator):
-    """rliable 1.2's StratifiedBootstrap draws its indices from numpy's *global* generator
-    (``np.random.choice`` in ``update_indices``), ignoring ``random_state``: seed the global
-    generator from ``rng`` for the duration of the call and restore its state afterwards, so that
-    results are reproducible and no global state leaks."""
-    saved = np.random.get_state()
-    np.random.seed(int(rng.integers(2 ** 32)))
-    try:
-        yield
-    finally:
-        np.random.set_state(saved)
-
-
 def _poi(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """rliable's ``metrics.probability_of_improvement`` (mean over terrains of the Mann-Whitney U
     statistic / (runs_x runs_y), i.e. P(x > y) + P(x = y) / 2), vectorised: rliable calls
@@ -220,16 +200,38 @@ def _poi(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.array([np.mean(gt + 0.5 * eq)])
 
 
+def _stratified(a: np.ndarray, rng: np.random.Generator, reps: int) -> np.ndarray:
+    """rliable's stratified bootstrap resamples (``rliable.library.StratifiedBootstrap``): within
+    every terrain (column) the runs are drawn with replacement; (reps, runs, terrains)."""
+    R, T = a.shape
+    idx = rng.integers(R, size=(reps, R, T))
+    return np.take_along_axis(np.broadcast_to(a, (reps, R, T)), idx, axis=1)
+
+
+def _iqm(x: np.ndarray) -> np.ndarray:
+    """rliable's ``metrics.aggregate_iqm`` (25 % trimmed mean over runs x terrains) per resample."""
+    return stats.trim_mean(x.reshape(x.shape[0], -1), proportiontocut=0.25, axis=1)
+
+
+def _poi_batch(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """:func:`_poi` per resample: x (B, Rx, T), y (B, Ry, T) -> (B,)."""
+    gt = (x[:, :, None, :] > y[:, None, :, :]).mean(axis=(1, 2))
+    eq = (x[:, :, None, :] == y[:, None, :, :]).mean(axis=(1, 2))
+    return np.mean(gt + 0.5 * eq, axis=1)
+
+
 def aggregate_runs(scores: dict, rng: np.random.Generator, baseline: str | None = None, reps: int = 20000,
                    level: float = LEVEL) -> dict:
     """rliable aggregate over training seeds.
 
     ``scores``: {name: array (runs, terrains)}, higher is better (e.g. :func:`improvement_score`),
-    every entry over the same terrains.  Returns ``{"iqm": {name: {"value", "ci"}}, and with a
-    ``baseline`` (a key of scores) "probability_of_improvement": {name: {"value", "ci"}}}``: the
-    interquartile mean with rliable's stratified bootstrap interval (runs resampled within each
-    terrain), and P(score of name > score of baseline) on a random terrain."""
-    from rliable import library as rly
+    every entry over the same terrains.  Returns ``{"iqm": {name: {"value", "ci"}}, "mean": (the same
+    for the mean score), and with a ``baseline`` (a key of scores) "probability_of_improvement":
+    {name: {"value", "ci"}}}``: the point estimates are rliable's (``metrics.aggregate_iqm``,
+    ``aggregate_mean``, ``probability_of_improvement``); the intervals are rliable's stratified
+    bootstrap (runs resampled within each terrain, percentile interval), vectorised in numpy:
+    ``rliable.library.get_interval_estimates`` takes ~10 ms per resample and entry here (20 000
+    resamples of 7 entries: minutes); a test checks the two give the same intervals."""
     from rliable import metrics
 
     S = {}
@@ -243,19 +245,49 @@ def aggregate_runs(scores: dict, rng: np.random.Generator, baseline: str | None 
         raise ValueError(f"every entry must be on the same terrains, got {sorted(tasks)} terrains")
     if baseline is not None and baseline not in S:
         raise ValueError(f"baseline {baseline!r} not in scores ({', '.join(S)})")
-    with warnings.catch_warnings(), _global_numpy_seed(rng):
-        warnings.simplefilter("ignore", FutureWarning)  # (arch: random_state is deprecated)
-        warnings.simplefilter("ignore", DeprecationWarning)
-        pt, ci = rly.get_interval_estimates(S, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps,
-                                            confidence_interval_size=level, random_state=_random_state(rng))
-        out = {"iqm": {k: {"value": float(pt[k][0]), "ci": [float(ci[k][0, 0]), float(ci[k][1, 0])],
-                           "runs": int(S[k].shape[0])} for k in S}}
-        if baseline is not None:
-            pairs = {k: (S[k], S[baseline]) for k in S if k != baseline}
-            if pairs:
-                pt, ci = rly.get_interval_estimates(pairs, _poi, reps=reps,
-                                                    confidence_interval_size=level, random_state=_random_state(rng))
-                out["probability_of_improvement"] = {
-                    k: {"value": float(np.ravel(pt[k])[0]), "ci": [float(np.ravel(ci[k])[0]), float(np.ravel(ci[k])[1])],
-                        "baseline": baseline} for k in pairs}
+    q = [(1 - level) / 2 * 100, (1 + level) / 2 * 100]
+    ci = lambda b: [float(v) for v in np.percentile(b, q)]  # noqa: E731
+    boot = {k: _stratified(a, rng, reps) for k, a in S.items()}
+    out = {"iqm": {}, "mean": {}}
+    for k, a in S.items():
+        out["iqm"][k] = {"value": float(metrics.aggregate_iqm(a)), "ci": ci(_iqm(boot[k])), "runs": int(a.shape[0])}
+        out["mean"][k] = {"value": float(metrics.aggregate_mean(a)), "ci": ci(boot[k].mean(axis=(1, 2))),
+                          "runs": int(a.shape[0])}
+    if baseline is not None:
+        out["probability_of_improvement"] = {
+            k: {"value": float(_poi(S[k], S[baseline])[0]), "ci": ci(_poi_batch(boot[k], boot[baseline])),
+                "baseline": baseline} for k in S if k != baseline}
+        if not out["probability_of_improvement"]:
+            del out["probability_of_improvement"]
+    return out
+
+
+def runs_terrains_mean(scores: dict, rng: np.random.Generator, baseline: str | None = None, level: float = LEVEL,
+                       n_resamples: int = N_RESAMPLES) -> dict:
+    """Mean score over runs x terrains with a two-level percentile bootstrap: each resample draws the
+    terrains (the same draw for every entry: paired) and, within every entry, its runs.  Unlike
+    rliable's stratified bootstrap (runs only, terrains fixed) the interval covers both sources of
+    spread.  ``scores``: {name: (runs, terrains)}.  Returns ``{name: {"mean", "ci"}}`` and, with a
+    ``baseline``, ``{name: {..., "minus_baseline": {"mean", "ci"}}}`` (the paired difference of the
+    means, same terrain draws)."""
+    S = {k: np.asarray(v, float) for k, v in scores.items()}
+    T = {a.shape[1] for a in S.values()}
+    if len(T) != 1:
+        raise ValueError("every entry must be on the same terrains")
+    T = T.pop()
+    t_idx = rng.integers(T, size=(n_resamples, T))
+    boot = {}
+    for k, a in S.items():
+        r_idx = rng.integers(a.shape[0], size=(n_resamples, a.shape[0]))
+        # mean over the drawn runs of each resample, then over the drawn terrains
+        per_terrain = a[r_idx].mean(axis=1)  # (B, T): runs resampled
+        boot[k] = np.take_along_axis(per_terrain, t_idx, axis=1).mean(axis=1)
+    q = [(1 - level) / 2 * 100, (1 + level) / 2 * 100]
+    out = {}
+    for k, a in S.items():
+        out[k] = {"mean": float(a.mean()), "ci": [float(v) for v in np.percentile(boot[k], q)]}
+        if baseline is not None and k != baseline:
+            d = boot[k] - boot[baseline]
+            out[k]["minus_baseline"] = {"mean": float(a.mean() - S[baseline].mean()),
+                                        "ci": [float(v) for v in np.percentile(d, q)], "baseline": baseline}
     return out
