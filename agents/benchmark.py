@@ -84,6 +84,7 @@ def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, desi
             if log:
                 log(f"  {name}: A(8) {stats._rms(np.array([e['A8'] for e in res['episodes']])):.4f} m/s^2")
             out["config"] = venv.unwrapped.config if hasattr(venv, "unwrapped") else venv.config
+            out.setdefault("obs_modes", {})[name] = out["config"].obs_mode
     finally:
         for v in venvs.values():
             v.close()
@@ -137,8 +138,8 @@ def _run_parallel(names, env_kwargs, seeds, policy, design, record_seat, jobs, l
     out = {"episodes": {}, "described": {}, "seat": {}, "config": first["config"], "controllers": first["controllers"]}
     envs = {}
     for p in parts:
-        for k in ("episodes", "described", "seat"):
-            out[k].update(p[k])
+        for k in ("episodes", "described", "seat", "obs_modes"):
+            out.setdefault(k, {}).update(p.get(k, {}))
         envs.update({_key(e): e for e in p["envs"]})
     order = [n for n in names] + (["policy"] if policy else [])
     for k in ("episodes", "described"):
@@ -165,6 +166,8 @@ def controller_results(run: dict, agg: str = "rms", seed: int = STATS_SEED) -> d
         if "gap_closed_reason" in s:
             r["gap_closed_reason"] = s["gap_closed_reason"]
         r.pop("A8_per_episode", None)  # (= per_terrain)
+        if n in run.get("obs_modes", {}):
+            r["obs_mode"] = run["obs_modes"][n]  # the observation (track) the controller ran on
         if n in run.get("described", {}):
             r["controller"] = run["described"][n]
     return results
