@@ -52,7 +52,11 @@ def verdict(ci) -> str:
 
 
 def track_of(rec: dict) -> str:
-    mode = rec.get("obs_mode") or (rec.get("controller") or {}).get("obs_mode")
+    """The track a controller ran on; "any" for a constant action (it reads no observation)."""
+    desc = rec.get("controller") or {}
+    if "action" in desc:
+        return "any"
+    mode = rec.get("obs_mode") or desc.get("obs_mode")
     return {"state": "state (oracle)", "sensors": "sensors", None: "any"}.get(mode, str(mode))
 
 
