@@ -47,6 +47,10 @@ def test_table_verdicts_gap_and_figure(tmp_path):
         np.sqrt(np.mean(per["passive"] ** 2)) - np.sqrt(np.mean(per["bound"] ** 2)))
     assert rows["good"]["gap"]["mean"] == pytest.approx(want_gap, rel=1e-12) and rows["bound"]["gap"]["mean"] == 1.0
     assert rows["good"]["versus"]["verdict"] == "beats"
+    for n, r in d["controllers"].items():  # the intervals belong to the printed numbers (rms over terrains)
+        assert r["change_vs_passive"]["mean"] == pytest.approx(r["A8_change_pct"], abs=1e-9)
+        assert r["A8"] == pytest.approx(np.sqrt(np.mean(np.square(per[n]))), rel=1e-12)
+        assert r["A8_ci"][0] <= r["A8"] <= r["A8_ci"][1] and r["per_terrain"] == pytest.approx(list(per[n]))
     md = R.markdown([d], versus="noisy")
     line = next(ln for ln in md.splitlines() if ln.startswith("| `good`"))
     assert "beats" in line and "state (oracle)" in line and "[" in line

@@ -117,3 +117,16 @@ def test_grid_json_end_to_end(tmp_path):
         assert {"mean", "ci"} <= set(r["change_vs_passive"]) and r["gap_closed"] is None
     a, b = (g["controllers"]["passive"]["per_terrain"] for g in d["grid"])
     assert a != b  # the cells differ
+
+
+def test_jobs_split_gives_the_same_numbers():
+    from agents.benchmark import _groups
+
+    assert sorted(sum(_groups(["passive", "best_constant", "add", "mixed"], 2), [])) == [
+        "add", "best_constant", "mixed", "passive"]
+    assert _groups(["bound", "a", "b"], 2)[0] == ["bound"]  # the costly one alone
+    kw = dict(SHORT, obs_mode="state")
+    one = run_controllers(["passive", "add", "skyhook"], kw, [10000, 10001])
+    two = run_controllers(["passive", "add", "skyhook"], kw, [10000, 10001], jobs=2)
+    assert list(two["episodes"]) == ["passive", "add", "skyhook"]
+    assert two["episodes"] == one["episodes"]
