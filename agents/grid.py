@@ -148,15 +148,18 @@ def run_grid(names, base: dict, cells: list[dict], seeds: list[int], design="nom
     return out
 
 
+def _label(cell: dict) -> str:
+    return ", ".join(f"{k}={v}" for k, v in cell.items() if NOMINAL_CELL.get(k, "-") != v) or "nominal"
+
+
 def format_grid(grid: list[dict]) -> str:
     """Change of A(8) against passive (%) per cell and controller, with the paired 95 % interval."""
     names = [n for n in grid[0]["controllers"] if n != "passive"]
-    head = f"{'cell':<58}{'passive A(8)':>13}" + "".join(f"{n:>24}" for n in names)
+    w = max(34, *(len(_label(g["cell"])) + 2 for g in grid))
+    head = f"{'cell (what differs from nominal)':<{w}}{'passive A(8)':>13}" + "".join(f"{n:>24}" for n in names)
     lines = [head, "-" * len(head)]
     for g in grid:
-        c = g["cell"]
-        label = ", ".join(f"{k}={v}" for k, v in c.items())
-        row = f"{label[:57]:<58}{g['controllers']['passive']['A8']:>13.4f}"
+        row = f"{_label(g['cell']):<{w}}{g['controllers']['passive']['A8']:>13.4f}"
         for n in names:
             ch = g["controllers"][n]["change_vs_passive"]
             ci = ch["ci"]
