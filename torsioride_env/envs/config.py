@@ -63,6 +63,8 @@ class RideConfig:
     w_rate: float = 0.0
     end_stops: bool = True
     stop_clearance: float | None = None
+    params_seed: int | None = None
+    params_spread: float = 0.15
 
     def __post_init__(self):
         if self.axle not in AXLES:
@@ -118,6 +120,11 @@ class RideConfig:
                                         allowed=" (rad, in (0, 10]) or None (the values of data/end_stops.toml)"))
             if not self.end_stops:
                 raise ValueError("stop_clearance is the clearance of the end stops: it needs end_stops=True")
+        if self.params_seed is not None:  # model-uncertainty cells: params.perturbed_params
+            if isinstance(self.params_seed, bool) or int(self.params_seed) != self.params_seed or self.params_seed < 0:
+                raise ValueError(f"params_seed must be a non-negative integer or None, got {self.params_seed!r}")
+            set_("params_seed", int(self.params_seed))
+        set_("params_spread", _num("params_spread", self.params_spread, 0.0, 0.99, allowed=" (fraction in [0, 0.99])"))
 
     @property
     def lag_weights(self) -> tuple[float, float]:
