@@ -5,7 +5,7 @@
 * :mod:`agents.best_constant` - the frequency-domain search of the best constant damping.
 * :mod:`agents.sb3` - SAC (default), TD3, PPO: zoo-style hyperparameters (``agents/hyperparams``),
   loaded policies as controllers (:func:`load_policy`, VecNormalize statistics applied).
-* :mod:`agents.vec` - the native vector env as an SB3 VecEnv (same-step autoreset, seeds).
+* :mod:`agents.vec` - terrain-seed conventions; the SB3 adapter is torsioride_env.sb3 (public helper make_vec_env).
 * :mod:`agents.evaluation` - fixed evaluation terrains, metrics, the comparison table.
 * :mod:`agents.experiment` - one training run (rl-zoo3 ExperimentManager shape), crash-safe.
 * :mod:`agents.runfiles` - safe run-folder files (atomic writes, JSON statistics, manifest, lock).

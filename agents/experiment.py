@@ -36,8 +36,8 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalC
 
 from .runfiles import (Interrupted, RunLock, apply_vecnormalize, atomic_write, atomic_write_json, load_replay_buffer,
                        read_json, read_vecnormalize, save_model, save_replay_buffer, save_vecnormalize)
-from .sb3 import (HYPERPARAMS_DIR, AgentError, build_model, load_hyperparams, make_sb3_vec_env, restore_weights,
-                  spaces_record, split_hyperparams)
+from .sb3 import (HYPERPARAMS_DIR, AgentError, build_model, load_hyperparams, make_sb3_vec_env, recipe_callbacks,
+                  restore_weights, spaces_record, split_hyperparams)
 
 ENV_ID = "TorsioRide-v0"
 FORMAT = 2  #: run-folder format: config.json with "spaces", JSON normalisation, progress.json
@@ -289,7 +289,7 @@ class ExperimentManager:
                                          self.out / "eval_log.csv", self.t0),
                                      best_mean_reward=float(self.progress["best_mean_reward"]),
                                      previous=self.out / "evaluations.npz" if self.opts.resume else None)
-        self.callbacks = CallbackList([self.eval_cb, StopOnSignal(self.signal_flag)])
+        self.callbacks = CallbackList([self.eval_cb, StopOnSignal(self.signal_flag), *recipe_callbacks(c)])
 
     # -- learning, saving
     def _on_signal(self, signum, frame) -> None:

@@ -29,6 +29,7 @@ from types import SimpleNamespace
 import numpy as np
 import yaml
 
+from torsioride_env import wrappers as _wrappers
 from torsioride_env.envs.config import DEFAULT_CT_RANGE
 
 from .controllers import Controller, env_action_dim, env_config
@@ -45,55 +46,12 @@ class AgentError(Exception):
 
 
 def algo_class(algo: str):
-    from stable_baselines3 import PPO, TD3
+    from stable_baselines3 import PPO, SAC, TD3
 
     try:
-        return {"sac": sac_class(), "td3": TD3, "ppo": PPO}[algo]
+        return {"sac": SAC, "td3": TD3, "ppo": PPO}[algo]
     except KeyError:
         raise AgentError(f"unknown algorithm {algo!r}; choose from {', '.join(ALGOS)}") from None
-
-
-_SAC = None
-
-
-def sac_class():
-    """SB3's SAC with two optional knobs on the actor's learning rate (defaults: plain SAC).
-
-    * ``actor_lr_scale``: the actor (and entropy-coefficient) learning rate is this times the
-      critic's (``learning_rate``);
-    * ``actor_delay``: no actor or entropy-coefficient step during the first ``actor_delay``
-      gradient steps (critic warm-up on the data of the initial policy).
-
-    The algorithm is SAC (same losses, same updates); only the step sizes differ.  Models saved
-    by plain SAC load with the defaults (1.0, 0)."""
-    global _SAC
-    if _SAC is None:
-        from stable_baselines3 import SAC
-
-        class SAC_(SAC):
-            actor_lr_scale = 1.0
-            actor_delay = 0
-
-            def __init__(self, *args, actor_lr_scale: float = 1.0, actor_delay: int = 0, **kwargs):
-                self.actor_lr_scale = float(actor_lr_scale)
-                self.actor_delay = int(actor_delay)
-                super().__init__(*args, **kwargs)
-
-            def _update_learning_rate(self, optimizers):
-                super()._update_learning_rate(optimizers)
-                if self.actor_lr_scale == 1.0 and self.actor_delay == 0:
-                    return
-                scale = 0.0 if self._n_updates < self.actor_delay else self.actor_lr_scale
-                actor_side = [self.actor.optimizer]
-                if getattr(self, "ent_coef_optimizer", None) is not None:
-                    actor_side.append(self.ent_coef_optimizer)
-                for opt in optimizers:
-                    if any(opt is o for o in actor_side):
-                        for g in opt.param_groups:
-                            g["lr"] *= scale
-
-        _SAC = SAC_
-    return _SAC
 
 
 def init_actor_output(model, zero_mean: bool = False, log_std: float | None = None) -> None:
@@ -127,7 +85,8 @@ def init_actor_output(model, zero_mean: bool = False, log_std: float | None = No
 
 # ----------------------------------------------------------------------------- hyperparameters
 def load_hyperparams(algo: str, path: str | os.PathLike | None = None, env_id: str = ENV_ID) -> dict:
-    """The hyperparameters of ``env_id`` in a zoo-style YAML file (default agents/hyperparams/ALGO.yml)."""
+    """The hyperparameters of ``env_id`` in an rl-zoo3 YAML file (default agents/hyperparams/ALGO.yml):
+    the entry of ``env_id`` merged with the file's ``train.py`` section (:mod:`agents.recipes`)."""
     path = Path(path) if path else HYPERPARAMS_DIR / f"{algo}.yml"
     if not path.exists():  # a shipped file by name (sac_clipped_start[.yml], agents/hyperparams/X.yml)
         shipped = HYPERPARAMS_DIR / (path.name if path.suffix in (".yml", ".yaml") else f"{path.name}.yml")
@@ -141,9 +100,12 @@ def load_hyperparams(algo: str, path: str | os.PathLike | None = None, env_id: s
         raise AgentError(str(e)) from None
     except (yaml.YAMLError, OSError) as e:
         raise AgentError(f"cannot read hyperparameter file {path}: {str(e).splitlines()[0]}") from None
-    if not isinstance(data, dict) or env_id not in data or not isinstance(data[env_id], dict):
-        raise AgentError(f"{path}: no entry for {env_id!r} (rl-zoo style: top-level key = env id)")
-    return dict(data[env_id])
+    from .recipes import RecipeError, read_entry
+
+    try:  # rl-zoo3's format, plus the file's "train.py" section (agents/recipes.py)
+        return read_entry(data, env_id, path)
+    except RecipeError as e:
+        raise AgentError(str(e)) from None
 
 
 _ACTIVATIONS = {"nn.ReLU": "ReLU", "nn.Tanh": "Tanh", "nn.ELU": "ELU", "nn.GELU": "GELU", "nn.LeakyReLU": "LeakyReLU"}
@@ -181,17 +143,19 @@ def parse_kwargs_string(s) -> dict:
 
 
 RUN_KEYS = ("n_timesteps", "n_envs", "normalize", "env_kwargs", "eval_freq", "n_eval_episodes", "eval_episode_s",
-            "frame_stack", "action_param", "residual_span", "zero_mean_init", "init_log_std")
+            "frame_stack", "env_wrapper", "callback")
 ZOO_KEYS = ("policy", "noise_type", "noise_std")
 
 
 def allowed_keys(algo: str) -> set[str]:
-    """Every key a hyperparameter entry of ``algo`` may hold: run settings, zoo keys and the
-    algorithm constructor's parameters (SAC: also ``actor_lr_scale``, ``actor_delay``)."""
+    """Every key a hyperparameter entry of ``algo`` may hold: run settings, zoo keys, the
+    algorithm constructor's parameters and the old run records' keys (agents.recipes.LEGACY_KEYS)."""
     import inspect
 
     cls = algo_class(algo)
-    keys = set(RUN_KEYS) | set(ZOO_KEYS)
+    from .recipes import LEGACY_KEYS
+
+    keys = set(RUN_KEYS) | set(ZOO_KEYS) | set(LEGACY_KEYS)
     for c in cls.__mro__:
         if "__init__" in vars(c):
             keys |= {n for n, prm in inspect.signature(c.__init__).parameters.items()
@@ -202,10 +166,12 @@ def allowed_keys(algo: str) -> set[str]:
 
 
 def split_hyperparams(hp: dict, algo: str | None = None) -> tuple[dict, dict]:
-    """(algorithm kwargs, run settings: n_timesteps, n_envs, normalize, env_kwargs, eval_*).
+    """(algorithm kwargs, run settings: n_timesteps, n_envs, normalize, env_kwargs, eval_*,
+    action_param / residual_span (of ``env_wrapper``), callback: [(dotted name, kwargs)]).
 
     With ``algo``, a key that is neither a run setting nor a parameter of the algorithm raises
-    AgentError (one line naming the key and the allowed ones)."""
+    AgentError (one line naming the key and the allowed ones).  The keys of old run records
+    (agents.recipes.LEGACY_KEYS) give the same run settings."""
     hp = dict(hp)
     if algo is not None:
         unknown = sorted(set(hp) - allowed_keys(algo))
@@ -230,7 +196,28 @@ def split_hyperparams(hp: dict, algo: str | None = None) -> tuple[dict, dict]:
         hp.pop(k, None) if hp.get(k) is None else None
     run["env_kwargs"] = parse_kwargs_string(run.get("env_kwargs"))
     run["normalize"] = parse_kwargs_string(run["normalize"]) if isinstance(run.get("normalize"), str) else run.get("normalize", False)
+    _recipe_settings(hp, run)
     return hp, run
+
+
+def _recipe_settings(hp: dict, run: dict) -> None:
+    """run["action_param"], run["residual_span"], run["callback"] of ``env_wrapper`` / ``callback``
+    (or of an old record's keys, popped from ``hp``)."""
+    from .recipes import LEGACY_KEYS, RecipeError, action_of_wrappers, entries, legacy_callbacks
+
+    legacy = {k: hp.pop(k) for k in LEGACY_KEYS if k in hp}
+    try:
+        if legacy and ("env_wrapper" in run or "callback" in run):
+            raise RecipeError(f"{sorted(legacy)[0]!r} (old format) next to env_wrapper/callback")
+        if legacy:
+            run["action_param"] = legacy.get("action_param") or "affine"
+            run["residual_span"] = legacy.get("residual_span")
+            run["callback"] = legacy_callbacks(legacy)
+        else:
+            run["action_param"], run["residual_span"] = action_of_wrappers(run.pop("env_wrapper", None))
+            run["callback"] = entries(run.get("callback"), "callback")
+    except RecipeError as e:
+        raise AgentError(str(e)) from None
 
 
 def make_action_noise(hp: dict, n_actions: int) -> dict:
@@ -251,38 +238,26 @@ def make_action_noise(hp: dict, n_actions: int) -> dict:
 
 # ----------------------------------------------------------------------------- action parametrisation
 ACTION_PARAMS = ("affine", "log_ratio", "residual:<controller>")
-RESIDUAL_SPAN = 0.5  #: residual agents (default): u = +-1 multiplies the base damping by ct_range[1] ** +-0.5
-
-
-def _ratio_to_action(r, lo, hi):
-    return np.clip(-1.0 + 2.0 * (r - lo) / (hi - lo), -1.0, 1.0).astype(np.float32)
+RESIDUAL_SPAN = _wrappers.RESIDUAL_SPAN  #: residual agents (default): u = +-1 scales the base damping by ct_range[1] ** +-0.5
 
 
 def agent_to_env_action(u, action_param: str = "affine", ct_range=DEFAULT_CT_RANGE, base_action=None,
                         residual_span: float = RESIDUAL_SPAN):
-    """The environment action of an agent output ``u`` in [-1, 1].
+    """The environment action of an agent output ``u`` in [-1, 1], by the run record's name of
+    its action wrapper (:mod:`torsioride_env.wrappers`, the formulas and units):
 
-    * ``affine``: the environment's own action (u itself).
-    * ``log_ratio``: u is the logarithm of the damping ratio Ct/Ct_nominal, scaled so that
-      u = -1, 0, 1 give ct_range[0], the nominal (passive) damping and ct_range[1].  A fresh
-      policy (u ~ 0) thus starts at the passive suspension.
-    * ``residual:<controller>`` (residual policy learning): u scales, in log space, the damping a
-      classic controller commands (``base_action``, an environment action):
-      Ct = Ct_base * ct_range[1] ** (residual_span u), clipped to ct_range; u = 0 is the
-      classic law itself (``residual_span``: hyperparameter key of that name, default
-      RESIDUAL_SPAN = 0.5).
-    An agent-side choice: the environment is unchanged."""
-    u = np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0)
+    * ``affine``: the environment's own action (u itself, no wrapper);
+    * ``log_ratio``: :class:`~torsioride_env.wrappers.LogRatioAction`;
+    * ``residual:<controller>``: :class:`~torsioride_env.wrappers.ResidualAction` over the
+      classic controller's action ``base_action``, authority ``residual_span``."""
     if action_param == "affine":
-        return u.astype(np.float32)
-    lo, hi = (float(v) for v in ct_range)
+        return np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0).astype(np.float32)
     if action_param == "log_ratio":
-        return _ratio_to_action(np.where(u >= 0, hi ** u, lo ** (-u)), lo, hi)
+        return _wrappers.log_ratio_action(u, ct_range)
     if action_param.startswith("residual:"):
         if base_action is None:
             raise AgentError("a residual policy needs the base controller's action")
-        r_base = lo + (np.asarray(base_action, np.float64) + 1.0) * 0.5 * (hi - lo)
-        return _ratio_to_action(np.clip(r_base * hi ** (float(residual_span) * u), lo, hi), lo, hi)
+        return _wrappers.residual_action(u, base_action, ct_range, residual_span)
     raise AgentError(f"unknown action_param {action_param!r}; allowed: {ACTION_PARAMS}")
 
 
@@ -315,17 +290,18 @@ class ActionMap:
 # ----------------------------------------------------------------------------- environments
 def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 0, seed_base: int = 0,
                      monitor: bool = True, action_param: str = "affine", residual_span: float | None = None):
-    """Native vector env -> SB3 VecEnv (:class:`agents.vec.GymVectorToSB3`) -> VecMonitor."""
-    from stable_baselines3.common.vec_env import VecMonitor
+    """The run's VecEnv: the public helper :func:`torsioride_env.sb3.make_vec_env` (native vector
+    env, the vector mirror of the run's action wrapper, SB3 adapter, VecMonitor)."""
+    from torsioride_env.sb3 import make_vec_env
 
-    from .evaluation import make_vec_env
-    from .vec import GymVectorToSB3
+    from .recipes import RecipeError, action_wrappers
 
-    venv = make_vec_env(n_envs, **env_kwargs)
-    amap = None if action_param == "affine" else ActionMap(action_param, venv, env_kwargs.get("ct_range", DEFAULT_CT_RANGE),
-                                                           residual_span)
-    v = GymVectorToSB3(venv, seed_mode=seed_mode, seed=seed, seed_base=seed_base, action_map=amap)
-    return VecMonitor(v) if monitor else v
+    try:
+        wrappers = action_wrappers(action_param, residual_span)
+    except RecipeError as e:
+        raise AgentError(str(e)) from None
+    return make_vec_env(ENV_ID, n_envs, seed=seed, wrapper_class=wrappers, seed_mode=seed_mode, seed_base=seed_base,
+                        monitor=monitor, **env_kwargs)
 
 
 # ----------------------------------------------------------------------------- models from config.json
@@ -352,16 +328,24 @@ def build_model(config: dict, env, seed: int | None = None, tensorboard_log: str
     algo = config.get("algo")
     if algo not in ALGOS or not isinstance(config.get("hyperparams"), dict):
         raise AgentError("the run's config.json has no valid 'algo' and 'hyperparams'")
-    algo_kw, run = split_hyperparams(config["hyperparams"], algo)
+    algo_kw, _ = split_hyperparams(config["hyperparams"], algo)
     kw = make_action_noise(algo_kw, int(np.prod(env.action_space.shape)))
     policy = kw.pop("policy", "MlpPolicy")
     if inference and "buffer_size" in kw:
         kw["buffer_size"] = 1
     model = algo_class(algo)(policy, env, seed=seed, verbose=0, device="cpu", tensorboard_log=tensorboard_log, **kw)
-    if not inference and (run.get("zero_mean_init") or run.get("init_log_std") is not None):
-        init_actor_output(model, zero_mean=bool(run.get("zero_mean_init")),
-                          log_std=None if run.get("init_log_std") is None else float(run["init_log_std"]))
-    return model
+    return model  # the recipe's callbacks (recipe_callbacks; e.g. the actor's initialisation) act in learn()
+
+
+def recipe_callbacks(config: dict) -> list:
+    """The SB3 callbacks of a run's hyperparameters (``callback`` entries, agents.callbacks)."""
+    from .recipes import RecipeError, make_callbacks
+
+    _, run = split_hyperparams(config["hyperparams"], config["algo"])
+    try:
+        return make_callbacks(run["callback"])
+    except RecipeError as e:
+        raise AgentError(str(e)) from None
 
 
 def check_archive_data(path, model) -> None:
@@ -374,7 +358,10 @@ def check_archive_data(path, model) -> None:
             data = json.loads(zf.read("data").decode("utf-8")) if "data" in zf.namelist() else {}
     except (zipfile.BadZipFile, OSError, ValueError, UnicodeDecodeError) as e:
         raise AgentError(f"corrupt policy file {path}: its 'data' entry is not JSON ({type(e).__name__})") from None
-    extra = sorted(set(data) - set(vars(model))) if isinstance(data, dict) else ["<not an object>"]
+    # actor_lr_scale / actor_delay: written by this project's SAC subclass before the step size
+    # became a callback (agents.callbacks.ActorStepSize); never read (weights only)
+    extra = (sorted(set(data) - set(vars(model)) - {"actor_lr_scale", "actor_delay"}) if isinstance(data, dict)
+             else ["<not an object>"])
     if extra:
         raise AgentError(f"policy file {path}: unexpected entr{'ies' if len(extra) > 1 else 'y'} "
                          f"{', '.join(map(repr, extra[:5]))} in its 'data' (not written by SB3 for this model); refused")

@@ -4,8 +4,8 @@ TorsioRide-v0:
   n_timesteps: !!float 2e6
   policy: 'MlpPolicy'
   n_envs: 32
-  normalize: "{'norm_obs': True, 'norm_reward': True}"
-  env_kwargs: "{'obs_mode': 'sensors'}"
+  normalize: {norm_obs: true, norm_reward: true}
+  env_kwargs: {obs_mode: sensors}
   n_steps: 256
   batch_size: 512
   n_epochs: 10
@@ -19,6 +19,10 @@ TorsioRide-v0:
   use_sde: True
   sde_sample_freq: 4
   policy_kwargs: "dict(log_std_init=-2, ortho_init=False, activation_fn=nn.Tanh, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+  env_wrapper:  # agent output = log(Ct / Ct_nominal) scaled to ct_range; 0 = passive
+    - torsioride_env.wrappers.LogRatioAction
+# train.py's periodic validation (rl-zoo3 never reads this section: it is not an env id;
+# it takes the same settings from its --eval-freq / --eval-episodes flags)
+train.py:
   eval_freq: 100000
   n_eval_episodes: 4
-  action_param: log_ratio  # see sac.yml

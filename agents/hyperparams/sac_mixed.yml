@@ -8,8 +8,8 @@ TorsioRide-v0:
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
   n_envs: 8
-  normalize: "{'norm_obs': True, 'norm_reward': False}"
-  env_kwargs: "{'obs_mode': 'state'}"
+  normalize: {norm_obs: true, norm_reward: false}
+  env_kwargs: {obs_mode: state}
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256
@@ -24,6 +24,10 @@ TorsioRide-v0:
   frame_stack: 1  # >1: stack the last k (normalised) observations (VecFrameStack)
   # residual policy learning over mixed skyhook-ADD (the best classic law with one axle
   # suspended): agent output 0 = SH-ADD itself, +-1 = x/ 10**0.5 its damping (agents.sb3)
-  action_param: residual:mixed
+  env_wrapper:  # residual over a classic law: agent output 0 = the law itself (torsioride_env.wrappers)
+    - torsioride_env.wrappers.ResidualAction: {base: mixed}
+# train.py's periodic validation (rl-zoo3 never reads this section: it is not an env id;
+# it takes the same settings from its --eval-freq / --eval-episodes flags)
+train.py:
   eval_freq: 40000
   n_eval_episodes: 4

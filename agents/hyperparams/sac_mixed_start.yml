@@ -12,8 +12,8 @@ TorsioRide-v0:
   n_timesteps: !!float 1.6e5
   policy: 'MlpPolicy'
   n_envs: 8
-  normalize: "{'norm_obs': True, 'norm_reward': False}"
-  env_kwargs: "{'obs_mode': 'state'}"
+  normalize: {norm_obs: true, norm_reward: false}
+  env_kwargs: {obs_mode: state}
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256
@@ -25,11 +25,13 @@ TorsioRide-v0:
   ent_coef: !!float 1e-4
   use_sde: False
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], qf=[256, 256]))"
-  action_param: residual:mixed
-  residual_span: 0.25
-  zero_mean_init: True
-  init_log_std: -3
-  actor_lr_scale: 0.1
-  actor_delay: 10000
+  env_wrapper:  # residual over a classic law: agent output 0 = the law itself (torsioride_env.wrappers)
+    - torsioride_env.wrappers.ResidualAction: {base: mixed, span: 0.25}
+  callback:
+    - agents.callbacks.InitActorOutput: {zero_mean: true, log_std: -3}
+    - agents.callbacks.ActorStepSize: {scale: 0.1, delay: 10000}
+# train.py's periodic validation (rl-zoo3 never reads this section: it is not an env id;
+# it takes the same settings from its --eval-freq / --eval-episodes flags)
+train.py:
   eval_freq: 10000
   n_eval_episodes: 16

@@ -3,8 +3,8 @@ TorsioRide-v0:
   n_timesteps: !!float 4e5
   policy: 'MlpPolicy'
   n_envs: 8
-  normalize: "{'norm_obs': True, 'norm_reward': False}"
-  env_kwargs: "{'obs_mode': 'sensors'}"
+  normalize: {norm_obs: true, norm_reward: false}
+  env_kwargs: {obs_mode: sensors}
   learning_rate: !!float 1e-3
   buffer_size: 300000
   batch_size: 256
@@ -17,6 +17,10 @@ TorsioRide-v0:
   noise_std: 0.2
   policy_kwargs: "dict(net_arch=[256, 256])"
   frame_stack: 1  # >1: stack the last k (normalised) observations (VecFrameStack)
-  action_param: log_ratio  # agent output = log(Ct / Ct_nominal) scaled to ct_range; 0 = passive (agents.sb3.agent_to_env_action)
+  env_wrapper:  # agent output = log(Ct / Ct_nominal) scaled to ct_range; 0 = passive
+    - torsioride_env.wrappers.LogRatioAction
+# train.py's periodic validation (rl-zoo3 never reads this section: it is not an env id;
+# it takes the same settings from its --eval-freq / --eval-episodes flags)
+train.py:
   eval_freq: 40000
   n_eval_episodes: 4

@@ -1,0 +1,163 @@
+"""The hyperparameter files (agents/hyperparams/*.yml) in rl-zoo3's format, as train.py reads them.
+
+One format for both programs: ``python -m rl_zoo3.train --algo sac --env TorsioRide-v0
+--gym-packages torsioride_env -conf agents/hyperparams/sac.yml`` and ``python train.py
+--hyperparams agents/hyperparams/sac.yml`` read the same entry with the same meaning:
+
+* top-level key = environment id (``TorsioRide-v0``); its entry holds rl-zoo3's keys
+  (``n_timesteps``, ``policy``, ``n_envs``, ``normalize``, ``env_kwargs`` a mapping,
+  ``frame_stack``, ``noise_type``/``noise_std``, ``policy_kwargs``, ``env_wrapper``,
+  ``callback``) and the algorithm's constructor arguments;
+* ``env_wrapper``: the action parametrisation, one of the Gymnasium wrappers of
+  :mod:`torsioride_env.wrappers` (rl-zoo3 wraps each single env; train.py applies the vector
+  mirror to the native vector env)::
+
+      env_wrapper:
+        - torsioride_env.wrappers.ResidualAction: {base: clipped_lqr, span: 0.25}
+
+* ``callback``: SB3 callbacks by dotted name with keyword arguments (:mod:`agents.callbacks`:
+  actor initialisation, actor step size); train.py builds them as rl-zoo3 does;
+* the top-level section ``train.py`` (not an environment id, so rl-zoo3 never reads it) holds
+  the settings of train.py's periodic validation that rl-zoo3 takes from its command line
+  (``--eval-freq``, ``--eval-episodes``): ``eval_freq`` (env steps, all vehicles counted) and
+  ``n_eval_episodes`` (validation terrains); :func:`read_entry` merges it into the entry.
+
+Run folders written before this format (config.json ``hyperparams`` with ``action_param``,
+``residual_span``, ``zero_mean_init``, ``init_log_std``, ``actor_lr_scale``, ``actor_delay``,
+string ``env_kwargs``) are still read (:data:`LEGACY_KEYS`, translated to the same wrappers and
+callbacks); a hyperparameter *file* with those keys is refused with the new spelling.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+SIDE_SECTION = "train.py"
+SIDE_KEYS = ("eval_freq", "n_eval_episodes", "eval_episode_s")
+LEGACY_KEYS = ("action_param", "residual_span", "zero_mean_init", "init_log_std", "actor_lr_scale", "actor_delay")
+#: modules whose callbacks a hyperparameter entry may name (train.py; rl-zoo3 imports any)
+CALLBACK_MODULES = ("agents.", "stable_baselines3.", "sb3_contrib.", "rl_zoo3.")
+WRAPPER_MODULE = "torsioride_env.wrappers"
+_NEW_SPELLING = {
+    "action_param": "env_wrapper: [torsioride_env.wrappers.ResidualAction: {base: LAW}] "
+                    "(or torsioride_env.wrappers.LogRatioAction)",
+    "residual_span": "the ResidualAction wrapper's 'span' argument",
+    "zero_mean_init": "callback: [agents.callbacks.InitActorOutput: {zero_mean: true}]",
+    "init_log_std": "callback: [agents.callbacks.InitActorOutput: {log_std: X}]",
+    "actor_lr_scale": "callback: [agents.callbacks.ActorStepSize: {scale: X}]",
+    "actor_delay": "callback: [agents.callbacks.ActorStepSize: {delay: N}]",
+}
+
+
+class RecipeError(ValueError):
+    """A malformed entry (one line)."""
+
+
+def read_entry(data, env_id: str, path) -> dict:
+    """The entry of ``env_id`` in a parsed YAML file, merged with its ``train.py`` section."""
+    if not isinstance(data, dict) or env_id not in data or not isinstance(data[env_id], dict):
+        raise RecipeError(f"{path}: no entry for {env_id!r} (rl-zoo style: top-level key = env id)")
+    entry = dict(data[env_id])
+    old = [k for k in LEGACY_KEYS if k in entry]
+    if old:
+        raise RecipeError(f"{path}: {old[0]!r} is the old format; write {_NEW_SPELLING[old[0]]} (rl-zoo3 loads that)")
+    side = data.get(SIDE_SECTION) or {}
+    if not isinstance(side, dict) or set(side) - set(SIDE_KEYS):
+        raise RecipeError(f"{path}: the {SIDE_SECTION!r} section may hold {', '.join(SIDE_KEYS)} only")
+    clash = sorted(set(side) & set(entry))
+    if clash:
+        raise RecipeError(f"{path}: {clash[0]!r} both in {env_id!r} and in {SIDE_SECTION!r}")
+    return {**entry, **side}
+
+
+def entries(value, key: str) -> list[tuple[str, dict]]:
+    """rl-zoo3's ``env_wrapper`` / ``callback`` value as [(dotted name, kwargs)]: a name, a
+    ``{name: kwargs}`` mapping, or a list of either."""
+    if value is None:
+        return []
+    out = []
+    for item in value if isinstance(value, list) else [value]:
+        if isinstance(item, str):
+            out.append((item, {}))
+        elif isinstance(item, dict) and len(item) == 1 and isinstance(next(iter(item)), str):
+            name, kw = next(iter(item.items()))
+            if kw is not None and not isinstance(kw, dict):
+                raise RecipeError(f"{key}: the arguments of {name!r} must be a mapping, got {kw!r}")
+            out.append((name, dict(kw or {})))
+        else:
+            raise RecipeError(f"{key}: each item is a dotted name or {{name: {{kwargs}}}}, got {item!r}")
+    return out
+
+
+def action_of_wrappers(value) -> tuple[str, float | None]:
+    """(action_param, residual_span) of an ``env_wrapper`` value: ``affine`` (none),
+    ``log_ratio`` or ``residual:<base>`` (the run record's names, :func:`agents.sb3.agent_to_env_action`)."""
+    items = entries(value, "env_wrapper")
+    if len(items) > 1:
+        raise RecipeError(f"env_wrapper: one action wrapper at most, got {len(items)}")
+    if not items:
+        return "affine", None
+    name, kw = items[0]
+    cls = name.rpartition(".")[2]
+    if name.rpartition(".")[0] != WRAPPER_MODULE or cls not in ("LogRatioAction", "ResidualAction"):
+        raise RecipeError(f"env_wrapper: {name!r} is not an action wrapper of {WRAPPER_MODULE} "
+                          "(LogRatioAction, ResidualAction)")
+    if cls == "LogRatioAction":
+        if kw:
+            raise RecipeError(f"env_wrapper: LogRatioAction takes no arguments, got {sorted(kw)}")
+        return "log_ratio", None
+    unknown = sorted(set(kw) - {"base", "span"})
+    if unknown or not isinstance(kw.get("base", "clipped_lqr"), str):
+        raise RecipeError(f"env_wrapper: ResidualAction takes 'base' (a controller name) and 'span', got {kw}")
+    return f"residual:{kw.get('base', 'clipped_lqr')}", (None if kw.get("span") is None else float(kw["span"]))
+
+
+def action_wrappers(action_param: str, residual_span: float | None = None) -> list:
+    """[(wrapper class, kwargs)] of a run's ``action_param`` (for torsioride_env.sb3.make_vec_env)."""
+    from torsioride_env import wrappers as w
+
+    if action_param in (None, "", "affine"):
+        return []
+    if action_param == "log_ratio":
+        return [(w.LogRatioAction, {})]
+    if action_param.startswith("residual:"):
+        kw = {"base": action_param.split(":", 1)[1]}
+        if residual_span is not None:
+            kw["span"] = float(residual_span)
+        return [(w.ResidualAction, kw)]
+    raise RecipeError(f"unknown action_param {action_param!r}; allowed: affine, log_ratio, residual:<controller>")
+
+
+def legacy_callbacks(hp: dict) -> list[tuple[str, dict]]:
+    """The callback entries of an old run record's ``zero_mean_init`` ... ``actor_delay`` keys."""
+    out = []
+    init = {k2: hp[k1] for k1, k2 in (("zero_mean_init", "zero_mean"), ("init_log_std", "log_std"))
+            if hp.get(k1) not in (None, False)}
+    if init:
+        out.append(("agents.callbacks.InitActorOutput", init))
+    step = {k2: hp[k1] for k1, k2 in (("actor_lr_scale", "scale"), ("actor_delay", "delay")) if hp.get(k1) is not None}
+    if step:
+        out.append(("agents.callbacks.ActorStepSize", step))
+    return out
+
+
+def make_callbacks(items: list[tuple[str, dict]]) -> list:
+    """SB3 callback instances of [(dotted name, kwargs)] (names under :data:`CALLBACK_MODULES`)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    out = []
+    for name, kw in items:
+        if not name.startswith(CALLBACK_MODULES) or "." not in name:
+            raise RecipeError(f"callback {name!r}: only callbacks of {', '.join(m[:-1] for m in CALLBACK_MODULES)}")
+        mod, _, cls = name.rpartition(".")
+        try:
+            klass = getattr(importlib.import_module(mod), cls)
+        except (ImportError, AttributeError) as e:
+            raise RecipeError(f"callback {name!r}: {e}") from None
+        if not (isinstance(klass, type) and issubclass(klass, BaseCallback)):
+            raise RecipeError(f"callback {name!r} is not an SB3 callback class")
+        try:
+            out.append(klass(**kw))
+        except TypeError as e:
+            raise RecipeError(f"callback {name!r}: {e}") from None
+    return out

@@ -1,0 +1,241 @@
+"""Action parametrisations of TorsioRide as Gymnasium wrappers (single and native vector env).
+
+The environment's own action ``a`` in [-1, 1] per suspended link is affine in the link's
+torsional damping: ``Ct = Ct_nom r`` with the damping ratio ``r = lo + (a + 1)(hi - lo)/2``,
+``(lo, hi) = ct_range`` (default (0.1, 10): multiples of the link's nominal, passive, damping
+``Ct_nom`` in N m s/rad).  The wrappers below give an agent a different action ``u`` in [-1, 1]
+(same shape, float32) and translate it to ``a``; the environment, its reward and its
+observation are unchanged.  Wrapped and unwrapped runs are the same physics.
+
+* :class:`LogRatioAction` / :class:`VectorLogRatioAction`: ``u`` is the logarithm of the
+  damping ratio, scaled to the range: ``r = hi ** u`` for u >= 0, ``lo ** (-u)`` for u < 0, so
+  u = -1, 0, 1 give ``lo``, the passive damping (r = 1) and ``hi``.  A fresh policy (u ~ 0)
+  starts at the passive suspension, and equal steps in u are equal factors in damping.
+* :class:`ResidualAction` / :class:`VectorResidualAction` (residual policy learning): ``u``
+  scales, in log space, the damping a *base law* commands at the same instant:
+  ``r = clip(r_base hi ** (span u), lo, hi)``, ``r_base`` the ratio of the base law's action on
+  the current observation.  u = 0 is the base law itself; ``span`` (default
+  :data:`RESIDUAL_SPAN` = 0.5) sets the authority: u = +-1 multiplies or divides the base
+  damping by ``hi ** span`` (10 ** 0.5 ~ 3.16 with the default range).
+
+The base law of a residual
+--------------------------
+``base`` is either
+
+* a **callable law** ``law(obs) -> action``: an environment action (the unwrapped env's space,
+  shape ``(n_links,)``, or ``(N, n_links)`` for a batch of observations in the vector env) for
+  the raw observation; an optional ``law.reset()`` is called whenever the wrapped env resets
+  (laws with memory, e.g. ADD's acceleration estimate); or
+* a **string**, resolved when the wrapper is built (never at import: this module does not
+  import the ``agents`` package, which sits above the environment layer):
+
+  - a built-in controller name of :mod:`agents.controllers` (``"add"``, ``"mixed"``,
+    ``"clipped_lqr"``, ``"skyhook"``...): ``agents.controllers.make_controller(name, env)``;
+  - a dotted name ``"package.module:factory"`` (or ``"package.module.factory"``): the factory is
+    imported and called with the unwrapped environment, ``factory(env) -> law``.
+
+  A string keeps a wrapper specification plain data (YAML ``env_wrapper`` entries of rl-zoo3,
+  run folders' config.json).  The classic laws need ``obs_mode="state"``.
+
+In the vector env the base law gets the whole batch, and a reset of any vehicle resets the law
+(all vehicles end their episodes together in TorsioRide, equal lengths; with unequal lengths a
+law with memory restarts its estimate for all vehicles at that step).
+
+Each single-env wrapper names its vector mirror (``vector_wrapper``); :func:`vector_mirror`
+maps one to the other (``torsioride_env.sb3.make_vec_env`` applies it).
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import VectorActionWrapper
+
+from .envs._blas import blas_limited
+
+RESIDUAL_SPAN = 0.5  #: default authority of a residual: u = +-1 scales the base damping by hi ** +-0.5
+
+
+# ---------------------------------------------------------------- the maps (pure functions)
+def _ct_range(env) -> tuple[float, float]:
+    cfg = getattr(getattr(env, "unwrapped", env), "config", None)
+    if cfg is None or not hasattr(cfg, "ct_range"):
+        raise TypeError(f"{type(env).__name__} is not a TorsioRide environment (no config.ct_range)")
+    return tuple(float(v) for v in cfg.ct_range)
+
+
+def ratio_to_action(r, ct_range) -> np.ndarray:
+    """The environment action of damping ratio(s) ``r`` (multiples of Ct_nom), clipped to [-1, 1]."""
+    lo, hi = (float(v) for v in ct_range)
+    return np.clip(-1.0 + 2.0 * (np.asarray(r, np.float64) - lo) / (hi - lo), -1.0, 1.0).astype(np.float32)
+
+
+def action_to_ratio(a, ct_range) -> np.ndarray:
+    """The damping ratio(s) Ct / Ct_nom of environment action(s) ``a`` in [-1, 1]."""
+    lo, hi = (float(v) for v in ct_range)
+    return lo + (np.asarray(a, np.float64) + 1.0) * 0.5 * (hi - lo)
+
+
+def log_ratio_action(u, ct_range) -> np.ndarray:
+    """Environment action of the log-ratio agent output ``u`` (clipped to [-1, 1])."""
+    lo, hi = (float(v) for v in ct_range)
+    u = np.clip(np.asarray(u, np.float64), -1.0, 1.0)
+    return ratio_to_action(np.where(u >= 0, hi ** u, lo ** (-u)), ct_range)
+
+
+def residual_action(u, base_action, ct_range, span: float = RESIDUAL_SPAN) -> np.ndarray:
+    """Environment action of the residual agent output ``u`` over the base law's action."""
+    lo, hi = (float(v) for v in ct_range)
+    u = np.clip(np.asarray(u, np.float64), -1.0, 1.0)
+    r_base = action_to_ratio(base_action, ct_range)
+    return ratio_to_action(np.clip(r_base * hi ** (float(span) * u), lo, hi), ct_range)
+
+
+def _check_span(span) -> float:
+    try:
+        s = float(span)
+    except (TypeError, ValueError):
+        s = float("nan")
+    if not (np.isfinite(s) and s > 0):
+        raise ValueError(f"span must be a finite number > 0, got {span!r}")
+    return s
+
+
+@blas_limited
+def resolve_base(base, env):
+    """The base law of a residual (see the module docstring): a callable is returned as it is,
+    a string is resolved now (built-in controller name, or ``module:factory`` called with ``env``).
+    Single-threaded BLAS inside, as in the env's own calls (clipped_lqr's Riccati equation:
+    0.2 s instead of 2.5 s with the default threads on a loaded 2-core machine)."""
+    if callable(base):
+        return base
+    if not isinstance(base, str) or not base:
+        raise TypeError(f"base must be a callable law or a string, got {base!r}")
+    if ":" not in base and "." not in base:
+        try:
+            from agents.controllers import make_controller
+        except ImportError as e:  # pragma: no cover - the agents package ships with torsioride
+            raise ImportError(f"base={base!r} names a controller of agents.controllers, which cannot be imported "
+                              f"({e}); pass a callable law or 'module:factory'") from None
+        return make_controller(base, getattr(env, "unwrapped", env))
+    mod, _, attr = base.partition(":") if ":" in base else base.rpartition(".")
+    try:
+        factory = getattr(importlib.import_module(mod), attr)
+    except (ImportError, AttributeError) as e:
+        raise ValueError(f"cannot resolve base={base!r}: {e}") from None
+    return factory(getattr(env, "unwrapped", env))
+
+
+def _reset_law(law) -> None:
+    reset = getattr(law, "reset", None)
+    if callable(reset):
+        reset()
+
+
+# ---------------------------------------------------------------- single environment
+class LogRatioAction(gym.ActionWrapper):
+    """Agent action u in [-1, 1]: log of the damping ratio (see the module docstring)."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.ct_range = _ct_range(env)
+
+    def action(self, action):
+        return log_ratio_action(action, self.ct_range)
+
+
+class ResidualAction(gym.ActionWrapper):
+    """Agent action u in [-1, 1]: log-space correction of a base law's damping (module docstring).
+
+    ``base``: a callable law ``obs -> env action`` or a string (built-in controller name or
+    ``"module:factory"``); ``span`` > 0: the authority (u = +-1 scales the base damping by
+    ``ct_range[1] ** +-span``)."""
+
+    def __init__(self, env: gym.Env, base="clipped_lqr", span: float = RESIDUAL_SPAN):
+        super().__init__(env)
+        self.ct_range = _ct_range(env)
+        self.span = _check_span(span)
+        self.base_spec = base if isinstance(base, str) else getattr(base, "name", repr(base))
+        self.base = resolve_base(base, env)
+        self._obs = None
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        _reset_law(self.base)
+        self._obs = obs
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        self._obs = obs
+        return obs, reward, terminated, truncated, info
+
+    @blas_limited
+    def action(self, action):
+        if self._obs is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        return residual_action(action, self.base(self._obs), self.ct_range, self.span)
+
+
+# ---------------------------------------------------------------- native vector environment
+class VectorLogRatioAction(VectorActionWrapper):
+    """:class:`LogRatioAction` for a vector env (every row of the batch)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.ct_range = _ct_range(env)
+
+    def actions(self, actions):
+        return log_ratio_action(actions, self.ct_range)
+
+
+class VectorResidualAction(VectorActionWrapper):
+    """:class:`ResidualAction` for a vector env: the base law acts on the batch of observations;
+    any reset (explicit, or a vehicle's autoreset) resets the law (module docstring)."""
+
+    def __init__(self, env, base="clipped_lqr", span: float = RESIDUAL_SPAN):
+        super().__init__(env)
+        self.ct_range = _ct_range(env)
+        self.span = _check_span(span)
+        self.base_spec = base if isinstance(base, str) else getattr(base, "name", repr(base))
+        self.base = resolve_base(base, env)
+        self._obs = None
+        self._ended = np.zeros(env.num_envs, dtype=bool)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        _reset_law(self.base)
+        self._obs = obs
+        self._ended[:] = False
+        return obs, info
+
+    def step(self, actions):
+        obs, reward, terminated, truncated, info = self.env.step(self.actions(actions))
+        if self._ended.any():  # next-step autoreset: those vehicles started new episodes in this step
+            _reset_law(self.base)
+        self._ended = np.asarray(terminated, bool) | np.asarray(truncated, bool)
+        self._obs = obs
+        return obs, reward, terminated, truncated, info
+
+    def actions(self, actions):
+        if self._obs is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        return residual_action(actions, self.base(self._obs), self.ct_range, self.span)
+
+
+LogRatioAction.vector_wrapper = VectorLogRatioAction
+ResidualAction.vector_wrapper = VectorResidualAction
+ACTION_WRAPPERS = {"log_ratio": LogRatioAction, "residual": ResidualAction}
+
+
+def vector_mirror(wrapper_class):
+    """The vector-env class of a single-env wrapper of this module (a vector wrapper: itself)."""
+    if isinstance(wrapper_class, type) and issubclass(wrapper_class, gym.vector.VectorWrapper):
+        return wrapper_class
+    mirror = getattr(wrapper_class, "vector_wrapper", None)
+    if mirror is None:
+        raise TypeError(f"{getattr(wrapper_class, '__name__', wrapper_class)!r} has no vector-env mirror "
+                        f"(torsioride_env.wrappers: {', '.join(c.__name__ for c in ACTION_WRAPPERS.values())})")
+    return mirror
