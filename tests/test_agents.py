@@ -318,40 +318,63 @@ def test_residual_span_option(tmp_path):
     assert pol._amap.residual_span == RESIDUAL_SPAN
 
 
-def test_sac_actor_init_and_actor_learning_rate():
-    """zero_mean_init / init_log_std start SAC exactly at u = 0 with a set exploration std;
-    actor_lr_scale / actor_delay only change the actor's (and entropy coefficient's) step size."""
+def test_sac_actor_init_and_actor_step_size_callbacks():
+    """agents.callbacks.InitActorOutput starts a new SAC exactly at u = 0 with a set exploration
+    std (a resumed model is left alone); ActorStepSize scales only the actor's (and entropy
+    coefficient's) optimizer steps: Adam's first step moves each weight by about its learning
+    rate, so the actor moves by scale x lr, the critic by lr, and nothing during the delay."""
     import torch
+    from stable_baselines3.common.logger import Logger
 
-    from agents.sb3 import algo_class, init_actor_output, make_sb3_vec_env
+    from agents.callbacks import ActorStepSize, InitActorOutput
+    from agents.sb3 import algo_class, make_sb3_vec_env
 
     env = make_sb3_vec_env({"axle": "both", "obs_mode": "state", "episode_s": 0.5}, 2, "train",
                            action_param="residual:clipped_lqr", residual_span=0.25)
-    cls = algo_class("sac")
-    model = cls("MlpPolicy", env, learning_rate=1e-3, actor_lr_scale=0.1, actor_delay=10, learning_starts=0,
-                policy_kwargs={"net_arch": [16, 16]}, device="cpu", seed=0)
-    init_actor_output(model, zero_mean=True, log_std=-3.0)
-    from stable_baselines3.common.logger import Logger
 
-    model.set_logger(Logger(folder=None, output_formats=[]))
+    model = algo_class("sac")("MlpPolicy", env, policy_kwargs={"net_arch": [16, 16]}, device="cpu", seed=0)
+    cb = InitActorOutput(zero_mean=True, log_std=-3.0)
+    cb.init_callback(model)
+    cb.on_training_start({}, {})
     obs = env.reset()
     act, _ = model.predict(obs, deterministic=True)
     np.testing.assert_array_equal(act, np.zeros_like(act))
     with torch.no_grad():
         _, log_std, _ = model.actor.get_action_dist_params(torch.as_tensor(obs))
     np.testing.assert_allclose(log_std.numpy(), -3.0)
-    opts = [model.actor.optimizer, model.critic.optimizer, model.ent_coef_optimizer]
-    lr = lambda o: o.param_groups[0]["lr"]  # noqa: E731
-    model._update_learning_rate(opts)
-    assert lr(model.critic.optimizer) == pytest.approx(1e-3)
-    assert lr(model.actor.optimizer) == 0.0 and lr(model.ent_coef_optimizer) == 0.0  # critic warm-up
-    model._n_updates = 10
-    model._update_learning_rate(opts)
-    assert lr(model.actor.optimizer) == pytest.approx(1e-4) and lr(model.ent_coef_optimizer) == pytest.approx(1e-4)
-    assert lr(model.critic.optimizer) == pytest.approx(1e-3)
-    # plain defaults: SB3's SAC unchanged
-    plain = cls("MlpPolicy", env, learning_rate=1e-3, policy_kwargs={"net_arch": [16, 16]}, device="cpu")
-    plain.set_logger(Logger(folder=None, output_formats=[]))
-    plain._update_learning_rate([plain.actor.optimizer, plain.critic.optimizer])
-    assert lr(plain.actor.optimizer) == lr(plain.critic.optimizer) == pytest.approx(1e-3)
+    resumed = algo_class("sac")("MlpPolicy", env, policy_kwargs={"net_arch": [16, 16]}, device="cpu", seed=0)
+    before = [p.detach().clone() for p in resumed.actor.parameters()]
+    resumed.num_timesteps = 100
+    cb = InitActorOutput(zero_mean=True)
+    cb.init_callback(resumed)
+    cb.on_training_start({}, {})
+    assert all(torch.equal(a, b) for a, b in zip(before, resumed.actor.parameters()))
+
+    def first_step(delay, scale):
+        m = algo_class("sac")("MlpPolicy", env, learning_rate=1e-3, learning_starts=0, batch_size=16,
+                              policy_kwargs={"net_arch": [16, 16]}, device="cpu", seed=0)
+        m.set_logger(Logger(folder=None, output_formats=[]))
+        m.learn(32)  # some transitions in the buffer (and gradient steps; their Adam state is reset below)
+        for opt in (m.actor.optimizer, m.critic.optimizer, m.ent_coef_optimizer):
+            opt.state.clear()
+        cb = ActorStepSize(scale=scale, delay=delay)
+        cb.init_callback(m)
+        m._n_updates = 0
+        a0 = [p.detach().clone() for p in m.actor.parameters()]
+        c0 = [p.detach().clone() for p in m.critic.parameters()]
+        m.train(gradient_steps=1, batch_size=16)
+        da = max(float((p.detach() - q).abs().max()) for p, q in zip(m.actor.parameters(), a0))
+        dc = max(float((p.detach() - q).abs().max()) for p, q in zip(m.critic.parameters(), c0))
+        lr_after = m.actor.optimizer.param_groups[0]["lr"]
+        return da, dc, lr_after
+
+    da, dc, lr_after = first_step(delay=0, scale=0.1)
+    assert da == pytest.approx(1e-4, rel=1e-3) and dc == pytest.approx(1e-3, rel=1e-3)
+    assert lr_after == pytest.approx(1e-3)  # restored after the step: SB3's schedule untouched
+    da, dc, _ = first_step(delay=10, scale=0.1)
+    assert da == 0.0 and dc == pytest.approx(1e-3, rel=1e-3)
+    da, _, _ = first_step(delay=0, scale=1.0)
+    assert da == pytest.approx(1e-3, rel=1e-3)  # scale 1: plain SAC
+    with pytest.raises(ValueError, match="scale"):
+        ActorStepSize(scale=-1)
     env.close()

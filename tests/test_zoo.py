@@ -1,0 +1,104 @@
+"""The shipped hyperparameter files load in rl-zoo3 unchanged, with the meaning train.py gives them."""
+
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from agents.sb3 import HYPERPARAMS_DIR, load_hyperparams, split_hyperparams
+
+FILES = sorted(HYPERPARAMS_DIR.glob("*.yml"))
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _algo(path: Path) -> str:
+    return path.stem.split("_")[0]
+
+
+def _zoo_params(algo: str) -> list[str]:
+    """Command-line overrides (-params) that shorten a run: fewer vehicles, learning after 100 steps."""
+    if algo == "ppo":
+        return ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"]
+    return ["n_envs:2", "learning_starts:100", "buffer_size:1000", "batch_size:64"]
+
+
+def test_files_are_zoo_format():
+    """rl-zoo3's keys only in the env id's entry: env_kwargs a mapping, the action wrapper as
+    env_wrapper, callbacks as callback; train.py's extra settings in the 'train.py' section."""
+    from rl_zoo3.utils import get_callback_list, get_wrapper_class
+
+    assert len(FILES) >= 7
+    for f in FILES:
+        data = yaml.safe_load(f.read_text())
+        assert set(data) == {"TorsioRide-v0", "train.py"}, f
+        entry = data["TorsioRide-v0"]
+        assert isinstance(entry["env_kwargs"], dict), f
+        assert not {"action_param", "residual_span", "eval_freq", "n_eval_episodes", "actor_delay"} & set(entry), f
+        assert get_wrapper_class(entry) is not None, f  # every shipped recipe has an action wrapper
+        assert len(get_callback_list(entry)) == len(entry.get("callback", [])), f
+
+
+def test_zoo_and_train_py_read_the_same_action():
+    """The zoo's wrapper (from env_wrapper, on one env) and train.py's action map (from the same
+    file) give the same environment action for the same agent output and observation."""
+    import gymnasium as gym
+    from rl_zoo3.utils import get_wrapper_class
+
+    from agents.sb3 import ActionMap
+
+    rng = np.random.default_rng(0)
+    for f in FILES:
+        entry = yaml.safe_load(f.read_text())["TorsioRide-v0"]
+        _, run = split_hyperparams(load_hyperparams(_algo(f), f), _algo(f))
+        assert run["env_kwargs"] == entry["env_kwargs"], f
+        env = get_wrapper_class(entry)(gym.make("TorsioRide-v0", **entry["env_kwargs"]))
+        obs, _ = env.reset(seed=1)
+        amap = ActionMap(run["action_param"], env.unwrapped, residual_span=run["residual_span"])
+        for _ in range(3):
+            u = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+            np.testing.assert_allclose(env.action(u), amap(u, obs), atol=1e-6, err_msg=str(f))
+            obs, *_ = env.step(u)
+
+
+RUNNER = textwrap.dedent("""
+    import sys, time
+    from rl_zoo3.train import train
+    for algo, conf, params in CASES:
+        t0 = time.time()
+        sys.argv = ["rl_zoo3.train", "--algo", algo, "--env", "TorsioRide-v0", "--gym-packages", "torsioride_env",
+                    "-conf", conf, "-n", "400", "-f", LOG, "--eval-freq", "-1", "--num-threads", "1",
+                    "--log-interval", "-1", "--seed", "0", "-params", *params]
+        train()
+        print(f"ZOO-OK {conf} {time.time() - t0:.1f} s", flush=True)
+""")
+
+
+def test_rl_zoo3_trains_every_shipped_file(tmp_path):
+    """``python -m rl_zoo3.train --algo ALGO --env TorsioRide-v0 --gym-packages torsioride_env -conf
+    FILE`` trains from every shipped file: rl-zoo3's own train() on each (one subprocess, so that
+    the imports are paid once), a few hundred steps with shortened settings; each run saves its
+    model and records the action wrapper it used."""
+    pytest.importorskip("rl_zoo3")
+    cases = [(_algo(f), str(f), _zoo_params(_algo(f))) for f in FILES]
+    code = f"CASES = {cases!r}\nLOG = {str(tmp_path / 'logs')!r}\n" + RUNNER
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    t0 = time.time()
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=1200)
+    wall = time.time() - t0
+    ok = [ln for ln in proc.stdout.splitlines() if ln.startswith("ZOO-OK")]
+    assert proc.returncode == 0, (proc.stderr[-3000:], ok)
+    assert len(ok) == len(FILES), ok
+    for algo, conf, _ in cases:
+        runs = sorted((tmp_path / "logs" / algo).glob("TorsioRide-v0_*"))
+        assert runs, conf
+        saved = [(r / "TorsioRide-v0" / "config.yml").read_text() for r in runs]  # an OrderedDict dump
+        assert all("env_wrapper" in s and "torsioride_env.wrappers." in s for s in saved), conf
+        assert all((r / "TorsioRide-v0.zip").is_file() for r in runs), conf
+    print(f"rl-zoo3 on {len(FILES)} files: {wall:.0f} s;", "; ".join(ok))
