@@ -4,7 +4,8 @@ One format for both programs: ``python -m rl_zoo3.train --algo sac --env TorsioR
 --gym-packages torsioride_env -conf agents/hyperparams/sac.yml`` and ``python train.py
 --hyperparams agents/hyperparams/sac.yml`` read the same entry with the same meaning:
 
-* top-level key = environment id (``TorsioRide-v0``); its entry holds rl-zoo3's keys
+* top-level key = environment id (``TorsioRide-v0``, the entry train.py reads, and the task ids
+  ``TorsioRide-{Both,Front,Rear}-v0`` as YAML aliases of it, for rl-zoo3's ``--env``); its entry holds rl-zoo3's keys
   (``n_timesteps``, ``policy``, ``n_envs``, ``normalize``, ``env_kwargs`` a mapping,
   ``frame_stack``, ``noise_type``/``noise_std``, ``policy_kwargs``, ``env_wrapper``,
   ``callback``) and the algorithm's constructor arguments;

@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
+import torsioride_env
+
 from agents.sb3 import HYPERPARAMS_DIR, load_hyperparams, split_hyperparams
 
 FILES = sorted(HYPERPARAMS_DIR.glob("*.yml"))
@@ -36,7 +38,8 @@ def test_files_are_zoo_format():
     assert len(FILES) >= 7
     for f in FILES:
         data = yaml.safe_load(f.read_text())
-        assert set(data) == {"TorsioRide-v0", "train.py"}, f
+        assert set(data) == {"TorsioRide-v0", "train.py", *torsioride_env.TASKS}, f
+        assert all(data[t] == data["TorsioRide-v0"] for t in torsioride_env.TASKS), f  # one recipe, every task id
         entry = data["TorsioRide-v0"]
         assert isinstance(entry["env_kwargs"], dict), f
         assert not {"action_param", "residual_span", "eval_freq", "n_eval_episodes", "actor_delay"} & set(entry), f

@@ -1,10 +1,14 @@
-# rl-baselines3-zoo style: top-level key = environment id.  Used by `python train.py --algo sac`
-# (the default).  Keys other than SB3 constructor arguments: n_timesteps (default budget),
-# n_envs (vehicles stepped together in the native vector env), frame_stack, normalize (VecNormalize
-# kwargs), env_kwargs (extra TorsioRide-v0 kwargs), eval_freq (env steps between
-# EvalCallback evaluations, all vehicles counted), n_eval_episodes (validation terrains).
+# rl-zoo3 format (agents/recipes.py), top-level key = environment id.  Read unchanged by
+#   python train.py --algo sac --hyperparams agents/hyperparams/sac.yml
+#   python -m rl_zoo3.train --algo sac --env TorsioRide-v0 --gym-packages torsioride_env -conf agents/hyperparams/sac.yml
+# Keys besides SB3's constructor arguments (rl-zoo3's): n_timesteps (default budget), n_envs
+# (vehicles stepped together; train.py: in the native vector env), frame_stack, normalize
+# (VecNormalize kwargs), env_kwargs (TorsioRide-v0 kwargs), env_wrapper (the action wrapper,
+# torsioride_env.wrappers), callback (agents.callbacks).  The "train.py" section at the end:
+# train.py's periodic validation, eval_freq (env steps, all vehicles counted) and n_eval_episodes
+# (validation terrains); rl-zoo3 takes these from --eval-freq / --eval-episodes instead.
 # Budget: measured on 2 cores, see docs/agents.md (steps/s) -> n_timesteps fits in 30 min.
-TorsioRide-v0:
+TorsioRide-v0: &recipe
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
   n_envs: 8
@@ -23,9 +27,13 @@ TorsioRide-v0:
   policy_kwargs: "dict(net_arch=[256, 256], log_std_init=-2)"
   frame_stack: 1  # >1: stack the last k (normalised) observations (VecFrameStack)
   # residual policy learning over the acceleration-driven damper (the best classic law with both
-  # axles suspended): agent output 0 = ADD itself, +-1 = x/ 10**0.5 its damping (agents.sb3)
+  # axles suspended): agent output 0 = ADD itself, +-1 = x/ 10**0.5 its damping (torsioride_env.wrappers.ResidualAction)
   env_wrapper:  # residual over a classic law: agent output 0 = the law itself (torsioride_env.wrappers)
     - torsioride_env.wrappers.ResidualAction: {base: add}
+# the same recipe under the benchmark's task ids (rl-zoo3: --env TorsioRide-Front-v0 ...)
+TorsioRide-Both-v0: *recipe
+TorsioRide-Front-v0: *recipe
+TorsioRide-Rear-v0: *recipe
 # train.py's periodic validation (rl-zoo3 never reads this section: it is not an env id;
 # it takes the same settings from its --eval-freq / --eval-episodes flags)
 train.py:

@@ -1,14 +1,14 @@
-# rl-baselines3-zoo style (see sac.yml for the non-SB3 keys).  Residual SAC over the
+# rl-zoo3 format (see sac.yml for the keys).  Residual SAC over the
 # mixed skyhook-ADD law (the best classic law with one axle suspended), started *at* the law and moved slowly (docs/agents.md, "Pretrained agents"):
-#   zero_mean_init   the actor's mean layer starts at 0, i.e. the deterministic policy is the law itself;
-#   init_log_std     exploration std exp(-3) = 0.05 in the agent output from the start (SB3's
-#                    policy_kwargs log_std_init only acts with gSDE);
-#   residual_span    u = +-1 scales the law's damping by 10 ** +-0.25 (default 0.5);
-#   actor_delay      10 000 critic-only gradient steps (40k env steps) before the actor moves;
-#   actor_lr_scale   actor (and entropy-coefficient) learning rate = 0.1 x the critic's.
+#   InitActorOutput zero_mean  the actor's mean layer starts at 0, i.e. the deterministic policy is the law itself;
+#   InitActorOutput log_std    exploration std exp(-3) = 0.05 in the agent output from the start (SB3's
+#                              policy_kwargs log_std_init only acts with gSDE);
+#   ResidualAction span        u = +-1 scales the law's damping by 10 ** +-0.25 (default 0.5);
+#   ActorStepSize delay        10 000 critic-only gradient steps (40k env steps) before the actor moves;
+#   ActorStepSize scale        actor (and entropy-coefficient) learning rate = 0.1 x the critic's.
 # The best validation checkpoint comes 20k-30k steps after the actor starts (60k-90k here);
 # eval_freq 10000 on 16 validation terrains catches it.
-TorsioRide-v0:
+TorsioRide-v0: &recipe
   n_timesteps: !!float 1.6e5
   policy: 'MlpPolicy'
   n_envs: 8
@@ -30,6 +30,10 @@ TorsioRide-v0:
   callback:
     - agents.callbacks.InitActorOutput: {zero_mean: true, log_std: -3}
     - agents.callbacks.ActorStepSize: {scale: 0.1, delay: 10000}
+# the same recipe under the benchmark's task ids (rl-zoo3: --env TorsioRide-Front-v0 ...)
+TorsioRide-Both-v0: *recipe
+TorsioRide-Front-v0: *recipe
+TorsioRide-Rear-v0: *recipe
 # train.py's periodic validation (rl-zoo3 never reads this section: it is not an env id;
 # it takes the same settings from its --eval-freq / --eval-episodes flags)
 train.py:

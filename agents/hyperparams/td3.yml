@@ -1,5 +1,5 @@
-# rl-baselines3-zoo style (see sac.yml for the non-SB3 keys).  `python train.py --algo td3`
-TorsioRide-v0:
+# rl-zoo3 format (see sac.yml for the keys).  `python train.py --algo td3`
+TorsioRide-v0: &recipe
   n_timesteps: !!float 4e5
   policy: 'MlpPolicy'
   n_envs: 8
@@ -19,6 +19,10 @@ TorsioRide-v0:
   frame_stack: 1  # >1: stack the last k (normalised) observations (VecFrameStack)
   env_wrapper:  # agent output = log(Ct / Ct_nominal) scaled to ct_range; 0 = passive
     - torsioride_env.wrappers.LogRatioAction
+# the same recipe under the benchmark's task ids (rl-zoo3: --env TorsioRide-Front-v0 ...)
+TorsioRide-Both-v0: *recipe
+TorsioRide-Front-v0: *recipe
+TorsioRide-Rear-v0: *recipe
 # train.py's periodic validation (rl-zoo3 never reads this section: it is not an env id;
 # it takes the same settings from its --eval-freq / --eval-episodes flags)
 train.py:
