@@ -62,6 +62,13 @@ def read_entry(data, env_id: str, path) -> dict:
     old = [k for k in LEGACY_KEYS if k in entry]
     if old:
         raise RecipeError(f"{path}: {old[0]!r} is the old format; write {_NEW_SPELLING[old[0]]} (rl-zoo3 loads that)")
+    misplaced = [k for k in SIDE_KEYS if k in entry]
+    if misplaced:
+        raise RecipeError(f"{path}: {misplaced[0]!r} belongs in the file's {SIDE_SECTION!r} section (rl-zoo3 would "
+                          f"pass it to the algorithm): write '{SIDE_SECTION}:' then '  {misplaced[0]}: ...' at top level")
+    if "env_kwargs" in entry and not isinstance(entry["env_kwargs"], dict):
+        raise RecipeError(f"{path}: env_kwargs must be a mapping (rl-zoo3 passes it to gym.make), "
+                          f"e.g. env_kwargs: {{obs_mode: state}}; got {entry['env_kwargs']!r}")
     side = data.get(SIDE_SECTION) or {}
     if not isinstance(side, dict) or set(side) - set(SIDE_KEYS):
         raise RecipeError(f"{path}: the {SIDE_SECTION!r} section may hold {', '.join(SIDE_KEYS)} only")

@@ -31,7 +31,7 @@ TINY = """TorsioRide-v0:
   policy: MlpPolicy
   n_envs: 2
   normalize: "{'norm_obs': True, 'norm_reward': False}"
-  env_kwargs: "{'obs_mode': 'state', 'episode_s': 1.0}"
+  env_kwargs: {obs_mode: state, episode_s: 1.0}
   learning_rate: 0.001
   buffer_size: 5000
   batch_size: 32
@@ -40,6 +40,7 @@ TINY = """TorsioRide-v0:
   train_freq: 1
   gradient_steps: 1
   policy_kwargs: "dict(net_arch=[16, 16])"
+train.py:
   eval_freq: 200
   n_eval_episodes: 1
 """
@@ -414,7 +415,7 @@ def test_cli_errors_one_line(tiny_run, tiny_yml, tmp_path, capsys):
     rc, _, err = train("--timesteps", "inf", "--out", tmp_path / "x", capsys=capsys)
     assert rc == 2 and "--timesteps" in one_error_line(err)
     bad = tmp_path / "bad.yml"
-    bad.write_text(TINY + "  learning_rat: 0.1\n")
+    bad.write_text(TINY.replace("train.py:", "  learning_rat: 0.1\ntrain.py:"))
     rc, _, err = train("--hyperparams", bad, "--out", tmp_path / "y", *FAST, capsys=capsys)
     assert rc == 2 and "unknown hyperparameter key(s) 'learning_rat'" in one_error_line(err)
     rc, _, err = train("--resume", tiny_run, "--episode-s", 2, capsys=capsys)

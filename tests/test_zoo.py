@@ -23,6 +23,14 @@ def _algo(path: Path) -> str:
     return path.stem.split("_")[0]
 
 
+def eval_env_kwargs(path: Path) -> list[str]:
+    """``--eval-env-kwargs`` repeating the file's env_kwargs: rl-zoo3 2.9.2 builds its evaluation
+    env with the command line's kwargs only (ExperimentManager sets eval_env_kwargs before it reads
+    the file), so a state-track recipe needs them there (docs/agents.md)."""
+    kw = yaml.safe_load(path.read_text())["TorsioRide-v0"].get("env_kwargs") or {}
+    return ["--eval-env-kwargs", *[f"{k}:{v!r}" for k, v in kw.items()]] if kw else []
+
+
 def _zoo_params(algo: str) -> list[str]:
     """Command-line overrides (-params) that shorten a run: fewer vehicles, learning after 100 steps."""
     if algo == "ppo":
@@ -72,11 +80,11 @@ def test_zoo_and_train_py_read_the_same_action():
 RUNNER = textwrap.dedent("""
     import sys, time
     from rl_zoo3.train import train
-    for algo, conf, params in CASES:
+    for algo, conf, params, ev in CASES:
         t0 = time.time()
         sys.argv = ["rl_zoo3.train", "--algo", algo, "--env", "TorsioRide-v0", "--gym-packages", "torsioride_env",
-                    "-conf", conf, "-n", "400", "-f", LOG, "--eval-freq", "-1", "--num-threads", "1",
-                    "--log-interval", "-1", "--seed", "0", "-params", *params]
+                    "-conf", conf, "-n", "400", "-f", LOG, "--eval-freq", "300", "--eval-episodes", "1",
+                    "--num-threads", "1", "--log-interval", "-1", "--seed", "0", *ev, "-params", *params]
         train()
         print(f"ZOO-OK {conf} {time.time() - t0:.1f} s", flush=True)
 """)
@@ -85,10 +93,11 @@ RUNNER = textwrap.dedent("""
 def test_rl_zoo3_trains_every_shipped_file(tmp_path):
     """``python -m rl_zoo3.train --algo ALGO --env TorsioRide-v0 --gym-packages torsioride_env -conf
     FILE`` trains from every shipped file: rl-zoo3's own train() on each (one subprocess, so that
-    the imports are paid once), a few hundred steps with shortened settings; each run saves its
-    model and records the action wrapper it used."""
+    the imports are paid once), a few hundred steps with shortened settings and one periodic
+    evaluation on the zoo's evaluation env; each run saves its model and records the action
+    wrapper it used."""
     pytest.importorskip("rl_zoo3")
-    cases = [(_algo(f), str(f), _zoo_params(_algo(f))) for f in FILES]
+    cases = [(_algo(f), str(f), _zoo_params(_algo(f)), eval_env_kwargs(f)) for f in FILES]
     code = f"CASES = {cases!r}\nLOG = {str(tmp_path / 'logs')!r}\n" + RUNNER
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     t0 = time.time()
@@ -98,10 +107,36 @@ def test_rl_zoo3_trains_every_shipped_file(tmp_path):
     ok = [ln for ln in proc.stdout.splitlines() if ln.startswith("ZOO-OK")]
     assert proc.returncode == 0, (proc.stderr[-3000:], ok)
     assert len(ok) == len(FILES), ok
-    for algo, conf, _ in cases:
+    for algo, conf, *_ in cases:
         runs = sorted((tmp_path / "logs" / algo).glob("TorsioRide-v0_*"))
         assert runs, conf
         saved = [(r / "TorsioRide-v0" / "config.yml").read_text() for r in runs]  # an OrderedDict dump
         assert all("env_wrapper" in s and "torsioride_env.wrappers." in s for s in saved), conf
         assert all((r / "TorsioRide-v0.zip").is_file() for r in runs), conf
     print(f"rl-zoo3 on {len(FILES)} files: {wall:.0f} s;", "; ".join(ok))
+
+
+def test_old_and_misplaced_keys_refused_in_files(tmp_path):
+    """A file must load in rl-zoo3 too: the old keys, eval settings inside the entry and string
+    env_kwargs are refused with one line giving the spelling that does; the config.json of an
+    older run (the shipped agents') is still read, to the same wrappers and callbacks."""
+    import json
+
+    from agents.sb3 import PRETRAINED_DIR, AgentError
+
+    base = (HYPERPARAMS_DIR / "sac_clipped_start.yml").read_text()
+    for extra, msg in (("  action_param: log_ratio\n", "env_wrapper"), ("  actor_delay: 5\n", "ActorStepSize"),
+                       ("  eval_freq: 5\n", "'train.py' section"), ("  env_kwargs: \"{'a': 1}\"\n", "mapping")):
+        text = base.replace("TorsioRide-v0: &recipe\n", "TorsioRide-v0: &recipe\n" + extra)
+        if "env_kwargs" in extra:
+            text = text.replace("  env_kwargs: {obs_mode: state}\n", "")
+        f = tmp_path / "x.yml"
+        f.write_text(text)
+        with pytest.raises(AgentError, match=msg):
+            load_hyperparams("sac", f)
+    cfg = json.loads((PRETRAINED_DIR / "both_loaded" / "config.json").read_text())
+    assert "actor_delay" in cfg["hyperparams"]  # an old record
+    _, run = split_hyperparams(cfg["hyperparams"], "sac")
+    new = split_hyperparams(load_hyperparams("sac", HYPERPARAMS_DIR / "sac_clipped_start.yml"), "sac")[1]
+    assert (run["action_param"], run["residual_span"], run["callback"]) == \
+        (new["action_param"], new["residual_span"], new["callback"])
