@@ -216,10 +216,8 @@ def make_vector_env(env_id: str = "TorsioRide-v0", n_envs: int = 1, wrapper_clas
 
     if int(n_envs) != n_envs or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
-    kw = dict(env_kwargs)
-    if ("episode_s" in kw or "control_period" in kw) and "max_episode_steps" not in kw and kw.get("episode_s", 1) is not None:
-        kw["max_episode_steps"] = int(round(float(kw.get("episode_s", 30.0)) / float(kw.get("control_period", 0.01))))
-    venv = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **kw)
+    # no max_episode_steps: the environment truncates itself at episode_s
+    venv = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **env_kwargs)
     for cls, cls_kw in _wrapper_list(wrapper_class, wrapper_kwargs):
         venv = vector_mirror(cls)(venv, **cls_kw)
     return venv
