@@ -83,7 +83,7 @@ RUNNER = textwrap.dedent("""
     for algo, conf, params, ev in CASES:
         t0 = time.time()
         sys.argv = ["rl_zoo3.train", "--algo", algo, "--env", "TorsioRide-v0", "--gym-packages", "torsioride_env",
-                    "-conf", conf, "-n", "400", "-f", LOG, "--eval-freq", "300", "--eval-episodes", "1",
+                    "-conf", conf, "-n", "400", "-f", LOG, "--eval-freq", "100000", "--eval-episodes", "1",
                     "--num-threads", "1", "--log-interval", "-1", "--seed", "0", *ev, "-params", *params]
         train()
         print(f"ZOO-OK {conf} {time.time() - t0:.1f} s", flush=True)
@@ -93,9 +93,10 @@ RUNNER = textwrap.dedent("""
 def test_rl_zoo3_trains_every_shipped_file(tmp_path):
     """``python -m rl_zoo3.train --algo ALGO --env TorsioRide-v0 --gym-packages torsioride_env -conf
     FILE`` trains from every shipped file: rl-zoo3's own train() on each (one subprocess, so that
-    the imports are paid once), a few hundred steps with shortened settings and one periodic
-    evaluation on the zoo's evaluation env; each run saves its model and records the action
-    wrapper it used."""
+    the imports are paid once), a few hundred steps with shortened settings; the zoo's evaluation
+    env is built (its kwargs: eval_env_kwargs) but not stepped (a 30 s episode per evaluation
+    would dominate the test's time); each run saves its model and records the action wrapper
+    it used."""
     pytest.importorskip("rl_zoo3")
     cases = [(_algo(f), str(f), _zoo_params(_algo(f)), eval_env_kwargs(f)) for f in FILES]
     code = f"CASES = {cases!r}\nLOG = {str(tmp_path / 'logs')!r}\n" + RUNNER
