@@ -3,7 +3,7 @@
 * :mod:`agents.controllers` - ``passive``, ``best_constant`` and the classic semi-active laws
   (``skyhook_onoff``, ``skyhook``, ``groundhook``, ``add``, ``mixed``); :func:`make_controller`.
 * :mod:`agents.best_constant` - the frequency-domain search of the best constant damping.
-* :mod:`agents.sb3` - SAC (default), TD3, PPO: zoo-style hyperparameters (``agents/hyperparams``),
+* :mod:`agents.sb3` - SAC (default), TD3, PPO: rl-zoo3-format hyperparameters (``agents/hyperparams``, :mod:`agents.recipes`),
   loaded policies as controllers (:func:`load_policy`, VecNormalize statistics applied).
 * :mod:`agents.vec` - terrain-seed conventions; the SB3 adapter is torsioride_env.sb3 (public helper make_vec_env).
 * :mod:`agents.evaluation` - fixed evaluation terrains, metrics, the comparison table.

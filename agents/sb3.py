@@ -1,4 +1,4 @@
-"""Stable-Baselines3 agents: hyperparameters (rl-baselines3-zoo style), training environments
+"""Stable-Baselines3 agents: hyperparameters (rl-zoo3 format, agents/recipes.py), training environments
 and loaded policies wrapped as ordinary obs -> action controllers.
 
 Run folder (written by ``train.py`` / :mod:`agents.experiment`; every file atomically)::
