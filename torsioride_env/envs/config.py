@@ -59,6 +59,9 @@ class RideConfig:
     w_rot: float = 0.0
     w_travel: float = 0.0
     w_rate: float = 0.0
+    sensor_noise: float = 1.0
+    sensor_bias: float = 1.0
+    sensor_delay: int = 1
 
     def __post_init__(self):
         if self.axle not in AXLES:
@@ -105,6 +108,12 @@ class RideConfig:
         set_("a_ref", _num("a_ref", self.a_ref, 0.0, None, lo_open=True, allowed=" (> 0, m/s^2)"))
         for k in ("w_rot", "w_travel", "w_rate"):
             set_(k, _num(k, getattr(self, k), 0.0, None, allowed=" (>= 0)"))
+        for k in ("sensor_noise", "sensor_bias"):  # multipliers of envs.sensing.SENSOR_SPECS
+            set_(k, _num(k, getattr(self, k), 0.0, 100.0, allowed=" (multiple of the datasheet rms, in [0, 100])"))
+        dl = self.sensor_delay
+        if isinstance(dl, bool) or not isinstance(dl, (int, float)) or dl != int(dl) or not 0 <= dl <= 10:
+            raise ValueError(f"sensor_delay must be an integer number of control steps in [0, 10], got {dl!r}")
+        set_("sensor_delay", int(dl))
 
     @property
     def lag_weights(self) -> tuple[float, float]:

@@ -24,6 +24,7 @@ OBS_CLIP = 10.0  # every scaled observation entry lies in [-OBS_CLIP, OBS_CLIP]
 SCALE_ACC = 5.0  # m/s^2 (seat accelerometer and ISO filter outputs)
 SCALE_ROT_ACC = 5.0  # rad/s^2 (ISO filter outputs of roll and pitch)
 SCALE_RATE = 0.5  # rad/s (gyro, bar rates, angular velocities)
+SCALE_AXLE_ACC = 20.0  # m/s^2 (axle accelerometers, "sensors" mode)
 SCALE_BAR_ROT = 0.05  # rad (torsion bar relative rotation)
 SCALE_POS = 0.05  # m (translations in "state" mode)
 SCALE_ANG = 0.05  # rad (rotations in "state" mode)
@@ -49,6 +50,10 @@ class RideTask:
             rows_x.append(Ca[k]); rows_u.append(Da[k]); names.append(f"acc_{a}")
         z = np.zeros(20)
         Tm = m.T
+        # (sensors) vertical acceleration of each suspended link's axle above its wheel: Jz qdd
+        for i in self.links:
+            rows_x.append(m.Jz[i] @ c.A[n:2 * n]); rows_u.append(m.Jz[i] @ c.B[n:2 * n])
+            names.append(f"axle_acc{i}")
         for k, cname in enumerate(COORDS):  # q_full, qd_full
             r = np.zeros(ns); r[:n] = Tm[k]
             rows_x.append(r); rows_u.append(z); names.append(f"q_{cname}")
@@ -68,6 +73,7 @@ class RideTask:
         # link, the gyro rates, and in "state" mode all of q, qd (the renderer reads the state: coords)
         keep = set([f"acc_{a}" for a in SEAT_OUTPUTS]
                    + ["qd_phi_s", "qd_theta_s"] + [nm for nm in names if nm.startswith("iso_")]
+                   + ([f"axle_acc{i}" for i in self.links] if self.cfg.obs_mode == "sensors" else [])
                    + [f"rot_bar{b}" for b in self.bars[::2]] + [f"rate_bar{b}" for b in self.bars[::2]])
         if self.cfg.obs_mode == "state":
             keep |= {nm for nm in names if nm.startswith(("q_", "qd_"))}
@@ -77,7 +83,8 @@ class RideTask:
         ratec = [f"rate_bar{b}" for b in self.bars[::2]]
         iso = [f"iso_w_{a}" for a in SEAT_OUTPUTS] + [f"iso_u_{a}" for a in SEAT_OUTPUTS]
         if self.cfg.obs_mode == "sensors":
-            first = ["acc_x", "acc_y", "acc_z", "qd_phi_s", "qd_theta_s"] + rotc + ratec + iso
+            first = (["acc_x", "acc_y", "acc_z", "qd_phi_s", "qd_theta_s"] + [f"axle_acc{i}" for i in self.links]
+                     + rotc + ratec + iso)
         else:
             first = [f"q_{c}" for c in COORDS] + [f"qd_{c}" for c in COORDS] + iso
         order = first + [nm for nm in names if nm in keep and nm not in first]
@@ -103,9 +110,12 @@ class RideTask:
         L = [i + 1 for i in self.links]
         if self.cfg.obs_mode == "sensors":
             names = (["acc_x", "acc_y", "acc_z", "gyro_roll_rate", "gyro_pitch_rate"]
+                     + [f"axle_acc_link{i}" for i in L]
                      + [f"bar_rot_link{i}" for i in L] + [f"bar_rate_link{i}" for i in L])
-            src = (self.i_acc[:3] + [oi["qd_phi_s"], oi["qd_theta_s"]] + self.i_rotc + self.i_ratec)
-            scale = [SCALE_ACC] * 3 + [SCALE_RATE] * 2 + [SCALE_BAR_ROT] * self.nl + [SCALE_RATE] * self.nl
+            src = (self.i_acc[:3] + [oi["qd_phi_s"], oi["qd_theta_s"]] + [oi[f"axle_acc{i}"] for i in self.links]
+                   + self.i_rotc + self.i_ratec)
+            scale = ([SCALE_ACC] * 3 + [SCALE_RATE] * 2 + [SCALE_AXLE_ACC] * self.nl + [SCALE_BAR_ROT] * self.nl
+                     + [SCALE_RATE] * self.nl)
         else:
             names, src, scale = [], [], []
             for cname in COORDS:

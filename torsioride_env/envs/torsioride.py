@@ -150,12 +150,13 @@ class TorsioRideEnv(RideFace, gym.Env):
     def __init__(self, axle="both", load="unloaded", speed_kmh=5.0, roughness=1.0, control_period=0.01,
                  dt=0.005, episode_s=30.0, preroll_s=5.0, ct_range=DEFAULT_CT_RANGE, actuator_lag=0.015,
                  obs_mode="sensors", a_ref=1.0, w_rot=0.0, w_travel=0.0, w_rate=0.0, render_mode=None,
-                 kernel=None):
+                 kernel=None, sensor_noise=1.0, sensor_bias=1.0, sensor_delay=1):
         self.config = RideConfig(axle=axle, load=load, speed_kmh=speed_kmh, roughness=roughness,
                                  control_period=control_period, dt=dt, episode_s=episode_s, preroll_s=preroll_s,
                                  ct_range=tuple(ct_range) if np.ndim(ct_range) == 1 else ct_range,
                                  actuator_lag=actuator_lag, obs_mode=obs_mode, a_ref=a_ref, w_rot=w_rot,
-                                 w_travel=w_travel, w_rate=w_rate)
+                                 w_travel=w_travel, w_rate=w_rate, sensor_noise=sensor_noise,
+                                 sensor_bias=sensor_bias, sensor_delay=sensor_delay)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
@@ -165,6 +166,7 @@ class TorsioRideEnv(RideFace, gym.Env):
         self._st = None
         self._last = None  # outputs of the last step (vehicle_state)
         self._a2 = np.zeros((2, self.core.nl), dtype=np.float32)  # the action of the vehicle and its dummy row
+        self._sensors = self.core.sensor_line(1)  # noise, bias, delay of the "sensors" track (envs.sensing)
 
     # ------------------------------------------------------------------ public helpers
     def passive_action(self) -> np.ndarray:
@@ -215,8 +217,9 @@ class TorsioRideEnv(RideFace, gym.Env):
         out = core.reset_rows(self._st, np.array([0]), [self.np_random], [seed])
         met = core.metrics(out, self._st)
         self._last = out[0].copy()
-        obs = core.observe(out[:1], self._st.c_app[:1])[0]
-        return obs, info_row(info_arrays(core, None, met), 0)
+        obs = core.observe(out[:1], self._st.c_app[:1])
+        self._sensors.reset([0], [self.np_random], obs)
+        return obs[0], info_row(info_arrays(core, None, met), 0)
 
     def step(self, action):
         if self._st is None:
@@ -236,6 +239,7 @@ class TorsioRideEnv(RideFace, gym.Env):
             info = info_row(info_arrays(core, terms, core.metrics(out, st, si)), 0)
             obs = core.observe(out[:1], st.c_app[:1])
             reward = float(reward[0])
+        self._sensors.step([0], obs[:1])
         self._last = out[0].copy()
         n = self.config.episode_steps
         return obs[0], reward, False, n is not None and int(st.ep[0]) >= n, info

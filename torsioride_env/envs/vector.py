@@ -59,8 +59,11 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         self._rngs = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._ones = np.ones(self.num_envs, dtype=bool)
+        self._all_rows = np.arange(self.num_envs)
         self._started = False
         self._out_last = np.zeros((self._st.x.shape[0], self.core.O.shape[1]))
+        self._sensors = self.core.sensor_line(self.num_envs)  # noise, bias, delay of the "sensors" track
+        self._obs_last = None  # the last observation returned (kept for rows a masked reset leaves alone)
 
     def passive_action(self) -> np.ndarray:
         return np.tile(self.core.a_passive, (self.num_envs, 1))
@@ -100,7 +103,36 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         self._autoreset[rows] = False
         self._started = True
         self._si = None
-        return self._result_obs_info(self._out_last, None)
+        obs, info = self._result_obs_info(self._out_last, None)
+        self._sensed(obs, rows, None)
+        return obs, info
+
+    def _sensed(self, obs, reset_rows, step_rows) -> None:
+        """Sensor noise, bias and delay (envs.sensing) on the clean observation ``obs`` (in place):
+        rows ``reset_rows`` start an episode, rows ``step_rows`` stepped; the other rows keep the
+        observation they had."""
+        sl = self._sensors
+        for rows, is_reset in ((reset_rows, True), (step_rows, False)):
+            if rows is None or not len(rows):
+                continue
+            rows = np.asarray(rows)
+            if len(rows) == self.num_envs:
+                sub = obs
+            else:
+                sub = obs[rows]
+            if is_reset:
+                sl.reset(rows, [self._rngs[r] for r in rows], sub)
+            else:
+                sl.step(rows, sub)
+            if sub is not obs:
+                obs[rows] = sub
+        if self._obs_last is not None:
+            keep = np.ones(self.num_envs, bool)
+            for rows in (reset_rows, step_rows):
+                if rows is not None:
+                    keep[np.asarray(rows, dtype=int)] = False
+            obs[keep] = self._obs_last[keep]
+        self._obs_last = obs.copy()
 
     def _result_obs_info(self, out_step, terms, reset_rows=None):
         core, st = self.core, self._st
@@ -161,6 +193,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
             out_full[1:] = out_full[:1]
         self._si = {"power": power, "lift": lift}
         obs, info = self._result_obs_info(out_full, terms, reset_rows)
+        self._sensed(obs, reset_rows, step_rows)
         terminated = np.zeros(N, dtype=bool)
         truncated = self._truncated()
         truncated[reset_rows] = False
@@ -174,12 +207,14 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         N = self.num_envs
         out, si = core.advance(st, actions if N > 1 else np.vstack([actions, actions]), check=False)
         obs, met = core.post(out, st, si)
+        obs = obs[:N]
+        self._sensed(obs, None, self._all_rows)
         info = post_info(core, out, st, si, met, N)
         self._si = None
         terminated = np.zeros(N, dtype=bool)
         truncated = self._truncated()
         self._autoreset = terminated | truncated
-        return obs[:N], info["reward_comfort"].copy(), terminated, truncated, with_masks(info, self._ones)
+        return obs, info["reward_comfort"].copy(), terminated, truncated, with_masks(info, self._ones)
 
     _si = None
 

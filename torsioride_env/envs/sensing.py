@@ -1,0 +1,126 @@
+"""The sensors of the ``sensors`` observation track: noise, bias and delay (issue 12, §1).
+
+Units: SI (m/s^2, rad/s, rad); the env's observation holds each value divided by its fixed
+scale (``obs_scale``).  The ``state`` track is the *oracle*: exact and undelayed, none of this
+applies to it.
+
+What a skidder can carry, one entry per sensor (``obs_names``; links of the suspended axle(s)):
+
+| group | entries | sensor (datasheet class) | noise rms | bias rms |
+|---|---|---|---|---|
+| ``acc`` | ``acc_x, acc_y, acc_z`` | cab-floor (seat base) MEMS accelerometer | 0.02 m/s^2 | 0.05 m/s^2 |
+| ``gyro`` | ``gyro_roll_rate, gyro_pitch_rate`` | chassis MEMS gyro | 0.002 rad/s | 0.005 rad/s |
+| ``axle_acc`` | ``axle_acc_link{i}`` | vertical accelerometer on the axle above wheel i | 0.05 m/s^2 | 0.1 m/s^2 |
+| ``bar_rot`` | ``bar_rot_link{i}`` | link-rotation encoder (12 bit: quantum 1.5e-3 rad) | 4.4e-4 rad | 1e-3 rad |
+| ``bar_rate`` | ``bar_rate_link{i}`` | bar-rate sensor (link gyro minus chassis gyro) | 0.003 rad/s | 0.007 rad/s |
+
+Datasheet-typical values of industrial parts at the 100 Hz control rate (50 Hz bandwidth):
+a MEMS accelerometer of 250-300 ug/sqrt(Hz) (e.g. ADXL345-class 0.02 m/s^2 rms) with a residual
+offset after mounting calibration of 5 mg; an axle accelerometer of the robust +-16 g class
+(noise density 0.7 mg/sqrt(Hz)), offset 10 mg; a gyro of 0.015 deg/s/sqrt(Hz) (0.1 deg/s rms)
+with 0.3 deg/s bias instability; a 12-bit magnetic angle encoder (uniform quantisation error
+q / sqrt(12)) with a 0.06 deg zero offset; the bar rate from two gyros (sqrt(2) x gyro).
+Noise is white Gaussian, independent per entry and control instant; the bias is drawn once per
+episode (Gaussian, the rms above) and held; the delay holds every measured entry back by
+``sensor_delay`` control steps (default 1: the controller acts on the measurement of the previous
+control instant; at reset the delay line is filled with the reset measurement).  The
+``damping_link{i}`` entries (the applied damping, which the controller's own command and the
+actuator model give) are exact.  Observation = clip(scaled delayed value + (bias + noise) / scale,
+-10, 10).
+
+``sensor_noise`` and ``sensor_bias`` multiply the noise and the bias rms (0: none); all randomness
+comes from the vehicle's seeded Generator (``reset(seed=...)``: the terrain first, then the bias,
+then the noise, in blocks of NOISE_BLOCK control steps).  The same Python arithmetic runs after
+the numpy and the compiled observation, so both paths and the single and vector environments
+agree as their clean observations do.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: (noise rms, bias rms) per sensor group, SI (see the module docstring)
+SENSOR_SPECS = {
+    "acc": (0.02, 0.05),
+    "gyro": (0.002, 0.005),
+    "axle_acc": (0.05, 0.1),
+    "bar_rot": (4.4e-4, 1e-3),
+    "bar_rate": (0.003, 0.007),
+}
+#: control steps of noise drawn at once per vehicle
+NOISE_BLOCK = 64
+
+
+def sensor_group(name: str) -> str:
+    """Sensor group of a measured ``sensors`` observation entry."""
+    for g in ("axle_acc", "bar_rot", "bar_rate", "gyro", "acc"):
+        if name.startswith(g):
+            return g
+    raise KeyError(f"no sensor group for observation entry {name!r}")
+
+
+def sensor_rms(names, noise: float = 1.0, bias: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(noise rms, bias rms) in SI per measured entry ``names``, scaled by the multipliers."""
+    spec = np.array([SENSOR_SPECS[sensor_group(n)] for n in names], float).reshape(-1, 2)
+    return noise * spec[:, 0], bias * spec[:, 1]
+
+
+class SensorLine:
+    """Per-vehicle sensor state of a batch of ``rows`` vehicles: the delay line of the clean
+    scaled measurements, the episode's bias and a block of noise (all scaled like the observation).
+
+    ``nm`` measured entries (the first ``nm`` columns of the observation); ``scale`` their SI
+    scales; ``noise_rms``, ``bias_rms`` in SI; ``delay`` control steps."""
+
+    def __init__(self, rows: int, scale, noise_rms, bias_rms, delay: int, clip: float):
+        inv = 1.0 / np.asarray(scale, float)
+        self.nm = len(inv)
+        self.noise = (np.asarray(noise_rms, float) * inv).astype(np.float32)
+        self.bias_sd = (np.asarray(bias_rms, float) * inv).astype(np.float32)
+        self.delay = int(delay)
+        self.clip = np.float32(clip)
+        self.active = bool(self.delay or self.noise.any() or self.bias_sd.any())
+        self.line = np.zeros((rows, max(self.delay, 1), self.nm), np.float32)  # ring of past values
+        self.head = np.zeros(rows, np.int64)
+        self.bias = np.zeros((rows, self.nm), np.float32)
+        self.buf = np.zeros((rows, NOISE_BLOCK, self.nm), np.float32)
+        self.pos = np.full(rows, NOISE_BLOCK, np.int64)
+        self.rngs = [None] * rows
+
+    def reset(self, rows, rngs, obs: np.ndarray) -> None:
+        """New episodes of ``rows`` (their Generators ``rngs``) whose clean observation is ``obs``
+        (len(rows), n_obs); draws the bias and fills the delay line.  ``obs`` is corrupted in place."""
+        if not self.active:
+            return
+        rows = list(rows)
+        for j, (r, g) in enumerate(zip(rows, rngs)):
+            self.rngs[r] = g
+            self.bias[r] = g.standard_normal(self.nm) * self.bias_sd if self.bias_sd.any() else 0.0
+            self.line[r] = obs[j, :self.nm]
+            self.head[r] = 0
+            self.pos[r] = NOISE_BLOCK
+        self._corrupt(np.asarray(rows), obs)
+
+    def step(self, rows, obs: np.ndarray) -> None:
+        """One control step of ``rows`` with clean observation ``obs`` (corrupted in place)."""
+        if self.active:
+            self._corrupt(np.asarray(rows), obs)
+
+    def _corrupt(self, rows: np.ndarray, obs: np.ndarray) -> None:
+        nm = self.nm
+        clean = obs[:, :nm].copy()
+        if self.delay:
+            h = self.head[rows]
+            obs[:, :nm] = self.line[rows, h]
+            self.line[rows, h] = clean
+            self.head[rows] = (h + 1) % self.delay
+        meas = obs[:, :nm]
+        meas += self.bias[rows]
+        if self.noise.any():
+            for r in rows[self.pos[rows] >= NOISE_BLOCK].tolist():  # refill the noise blocks used up
+                self.buf[r] = self.rngs[r].standard_normal((NOISE_BLOCK, nm))
+                self.pos[r] = 0
+            p = self.pos[rows]
+            meas += self.buf[rows, p] * self.noise
+            self.pos[rows] = p + 1
+        np.clip(meas, -self.clip, self.clip, out=meas)
