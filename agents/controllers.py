@@ -45,8 +45,10 @@ state observation holds velocities, not accelerations).
   elsewhere; alpha = 2 pi f_cross, f_cross the geometric mean of the lowest chassis-dominated
   and the lowest axle/link-dominated mode frequency (:func:`torsioride_env.spectral.modes`).
 
-All five need ``obs_mode="state"`` (the sensor set measures the link rates and the chassis
-angular rates, but not the vertical velocity of the chassis at each link nor the axle motion).
+On the oracle ``state`` track the five read the velocities from the observation; on the
+realistic ``sensors`` track (which measures accelerations, angular rates, bar rotations and rates,
+not the vertical velocities nor the axle motion) they read them from the Kalman filter of
+:mod:`agents.observer` (the same estimator as ``lqg``).
 
 * ``clipped_lqr`` (clipped-optimal control, Tseng & Hedrick 1994): an LQR designed on the
   linear model with the suspended bars' torques as active inputs, state cost the instantaneous
@@ -55,7 +57,10 @@ angular rates, but not the vertical velocity of the chassis at each link nor the
   torques T = Ct_nom w - K x over its two bars, Ct = clip(T.w / w.w, Ct_min, Ct_max) (a
   non-dissipative request gives Ct_min).  It feeds back the model positions and velocities of
   the "state" observation only (not the ISO filter states, which the observation does not
-  hold).  ``rho`` per set-up: :data:`CLIPPED_LQR_RHO`.
+  hold).  ``rho`` per set-up: :data:`CLIPPED_LQR_RHO`.  ``clipped_lqr`` is the *oracle* law
+  (``obs_mode="state"`` only).
+* ``lqg``: the same law fed by the Kalman filter of :mod:`agents.observer` on the ``sensors``
+  observation (``obs_mode="sensors"`` only): linear-quadratic-Gaussian control, clipped.
 """
 
 from __future__ import annotations
@@ -67,12 +72,16 @@ from torsioride_env.terrain import TerrainSpec
 
 from .best_constant import best_constant_ct
 
-CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed", "clipped_lqr")
+CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed", "clipped_lqr", "lqg")
+#: the laws on the velocity estimate (any track: the observation on "state", the Kalman filter on "sensors")
+LAWS = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed")
 #: LQR effort weight of ``clipped_lqr`` (1/(N m)^2 per bar torque), by suspended axle(s): the best
 #: of 1e-9 .. 1e-7 (half decades) on terrain seeds 20000-20002, which no evaluation uses
 #: (``python benchmarks/semi_active_bound.py --clipped --clipped-mech --seed0 20000 --episodes 3``)
 CLIPPED_LQR_RHO = {"front": 3e-8, "rear": 3e-8, "both": 1e-9}
-BUILTIN = ("passive", "best_constant") + CLASSIC
+BUILTIN = ("passive", "best_constant") + CLASSIC + ("mpc",)
+#: the evaluation tracks: the realistic sensor set (default) and the oracle full state
+TRACKS = ("sensors", "state")
 
 
 # ---------------------------------------------------------------- the environment's public face
@@ -209,22 +218,18 @@ def crossover_frequency(model: rm.RideModel) -> float:
 class SemiActiveLaw(Controller):
     """Classic semi-active law on the full-state observation (see module docstring)."""
 
-    obs_mode = "state"
+    obs_mode = None  # any: the state source follows the track (agents.observer.state_source)
 
     def __init__(self, env, law: str):
-        if law not in CLASSIC or law == "clipped_lqr":
-            raise ValueError(f"unknown law {law!r}; one of {CLASSIC}")
+        from .observer import state_source
+
+        if law not in LAWS:
+            raise ValueError(f"unknown law {law!r}; one of {LAWS}")
         u = env_config(env)
         self.name = law
-        _needs_state(u, law)
         self.model = u.model
-        names = list(u.obs_names)
-        scale = np.asarray(u.obs_scale, float)
-        kept = reduced_coords(self.model)
-        self.coords = kept
-        assert len(kept) == self.model.n, (kept, self.model.n)
-        self.qd_idx = np.array([_state_index(names, c, "qd") for c in kept])
-        self.qd_scale = scale[self.qd_idx]
+        self.src = state_source(env)
+        self.track = self.src.track
         self.rows = _link_rows(self.model)
         self.lo, self.hi = ct_bounds(env)
         self.to_action = u.ct_to_action
@@ -234,7 +239,7 @@ class SemiActiveLaw(Controller):
         self._prev = None
 
     def describe(self):
-        d = {"name": self.name, "obs_mode": "state"}
+        d = {"name": self.name, "obs_mode": self.track}
         if self.name == "skyhook":
             d["c_sky"] = self.c_sky.tolist()
         if self.name == "mixed":
@@ -243,10 +248,14 @@ class SemiActiveLaw(Controller):
 
     def reset(self):
         self._prev = None
+        self.src.reset()
 
     def __call__(self, obs):
-        obs = np.asarray(obs, dtype=float)
-        qd = obs[..., self.qd_idx] * self.qd_scale
+        ct = self._law(self.src(obs)[..., self.model.n:])
+        self.src.commanded(ct)
+        return self.to_action(ct)
+
+    def _law(self, qd):
         r = {k: qd @ v.T for k, v in self.rows.items()}  # (..., n_links)
         wc, wa = r["wc"], r["wa"]
         S = wc * r["wcs"] + wa * r["was"]
@@ -275,7 +284,7 @@ class SemiActiveLaw(Controller):
                 V2 = ws[0] ** 2 + ws[1] ** 2
                 use_add = A2 > self.alpha ** 2 * V2
                 ct = np.where(np.where(use_add, Sa > 0, S > 0), hi, lo)
-        return self.to_action(ct)
+        return ct
 
 
 def comfort_q(cr) -> np.ndarray:
@@ -296,17 +305,45 @@ def comfort_lqr_gain(cr, bars, rho: float) -> np.ndarray:
     return (Bu.T @ P) / rho
 
 
+def comfort_lqr_gain_terrain(cr, bars, rho: float, a_c: float) -> np.ndarray:
+    """LQR gain (len(bars) x (ns + 4)) of :func:`comfort_lqr_gain` on the model augmented with
+    the terrain elevations under the tires as states, z' = -a_c z (the deterministic part of the
+    shaping filter of agents.observer): the law's feedback on [x, z]."""
+    from scipy.linalg import solve_continuous_are
+
+    ns = cr.A.shape[0]
+    A = np.zeros((ns + 4, ns + 4))
+    A[:ns, :ns] = cr.A
+    A[:ns, ns:] = cr.B[:, :4] - a_c * cr.B[:, 4:8]
+    A[ns:, ns:] = -a_c * np.eye(4)
+    Bu = np.vstack([cr.B[:, 8 + np.asarray(bars)], np.zeros((4, len(bars)))])
+    Q = np.zeros((ns + 4, ns + 4))
+    Q[:ns, :ns] = comfort_q(cr)
+    P = solve_continuous_are(A, Bu, Q, rho * np.eye(len(bars)))
+    return (Bu.T @ P) / rho
+
+
 class ClippedLQR(Controller):
-    """Clipped-optimal semi-active law from an LQR on the model (see module docstring)."""
+    """Clipped-optimal semi-active law from an LQR on the model (see module docstring):
+    ``clipped_lqr`` on the oracle state, ``lqg`` (``estimator=True``) on the Kalman filter."""
 
     obs_mode = "state"
     name = "clipped_lqr"
 
-    def __init__(self, env, rho: float | None = None):
+    def __init__(self, env, rho: float | None = None, estimator: bool = False):
         from torsioride_env.simulate import ContinuousRide
 
+        from .observer import KalmanState, OracleState
+
         u = env_config(env)
-        _needs_state(u, "clipped_lqr")
+        if estimator:
+            self.name, self.obs_mode = "lqg", "sensors"
+            if u.config.obs_mode != "sensors":
+                raise ValueError(f"controller 'lqg' needs obs_mode='sensors' (its oracle form is 'clipped_lqr'), "
+                                 f"the environment has {u.config.obs_mode!r}")
+        else:
+            _needs_state(u, "clipped_lqr")
+        self.src = KalmanState(env) if estimator else OracleState(env)
         axle = u.config.axle
         self.model = m = u.model
         self.rho = float(CLIPPED_LQR_RHO[axle] if rho is None else rho)
@@ -314,34 +351,39 @@ class ClippedLQR(Controller):
             raise ValueError(f"rho must be > 0, got {rho!r}")
         cr = ContinuousRide.build(m)  # nominal (passive) Ct inside the matrices
         bars = np.array([2 * i + s for i in m.suspended_links for s in (0, 1)])
-        K = comfort_lqr_gain(cr, bars, self.rho)
         n = m.n
-        self.K = K[:, :2 * n]  # on [q, qd]: the observation holds no ISO filter states
+        if estimator:  # the LQR of the model with the estimator's terrain shaping filter: gains on [q, qd, z]
+            K = comfort_lqr_gain_terrain(cr, bars, self.rho, self.src.a_c)
+            self.K = np.hstack([K[:, :2 * n], K[:, -4:]])
+            self.src.full = True
+        else:
+            K = comfort_lqr_gain(cr, bars, self.rho)
+            self.K = K[:, :2 * n]  # on [q, qd]: the observation holds no ISO filter states
         self.Jt = m.Jt[bars]  # (nb, n): bar rates from qd
         self.ct_nom = m.ct_bar[bars]
-        names = list(u.obs_names)
-        scale = np.asarray(u.obs_scale, float)
-        kept = reduced_coords(m)
-        self.q_idx = np.array([_state_index(names, c, "q") for c in kept])
-        self.qd_idx = np.array([_state_index(names, c, "qd") for c in kept])
-        self.q_scale, self.qd_scale = scale[self.q_idx], scale[self.qd_idx]
         self.lo, self.hi = ct_bounds(env)
         self.to_action = u.ct_to_action
 
     def describe(self):
-        return {"name": self.name, "obs_mode": "state", "rho": self.rho}
+        return {"name": self.name, "obs_mode": self.obs_mode, "rho": self.rho}
+
+    def reset(self):
+        self.src.reset()
 
     def __call__(self, obs):
-        obs = np.asarray(obs, dtype=float)
-        q = obs[..., self.q_idx] * self.q_scale
-        qd = obs[..., self.qd_idx] * self.qd_scale
-        w = qd @ self.Jt.T  # bar rates (..., nb)
-        T = self.ct_nom * w - np.concatenate([q, qd], axis=-1) @ self.K.T  # requested bar torques
+        ct = self.law(self.src(obs))
+        self.src.commanded(ct)
+        return self.to_action(ct)
+
+    def law(self, x):
+        """Clipped damping per link (N m s/rad) of the state x = [q, qd] (..., 2n)."""
+        n = self.model.n
+        w = x[..., n:2 * n] @ self.Jt.T  # bar rates (..., nb)
+        T = self.ct_nom * w - x @ self.K.T  # requested bar torques
         sh = w.shape[:-1] + (-1, 2)
         num = (T * w).reshape(sh).sum(-1)
         den = (w * w).reshape(sh).sum(-1) + 1e-30
-        ct = np.clip(num / den, self.lo, self.hi)
-        return self.to_action(ct)
+        return np.clip(num / den, self.lo, self.hi)
 
 
 def reduced_coords(model: rm.RideModel) -> list[str]:
@@ -364,10 +406,23 @@ def make_controller(name: str, env) -> Controller:
         return best_constant(env)
     if name == "clipped_lqr":
         return ClippedLQR(env)
+    if name == "lqg":
+        return ClippedLQR(env, estimator=True)
+    if name == "mpc":
+        from .mpc import SemiActiveMPC
+
+        return SemiActiveMPC(env)
     if name in CLASSIC:
         return SemiActiveLaw(env, name)
     raise ValueError(f"unknown controller {name!r}; choose from {', '.join(BUILTIN)} (or --policy)")
 
 
-def controller_obs_mode(name: str) -> str | None:
-    return "state" if name in CLASSIC else None
+def controller_obs_mode(name: str, track: str | None = None) -> str | None:
+    """The observation mode ``name`` runs on when the evaluation track is ``track``: the oracle
+    ``state`` for ``clipped_lqr``, ``sensors`` for ``lqg``, otherwise the track (None: the
+    controller's own choice, the environment's default)."""
+    if name == "clipped_lqr":
+        return "state"
+    if name == "lqg":
+        return "sensors"
+    return track

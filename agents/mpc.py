@@ -44,7 +44,7 @@ import scipy.sparse as sp
 
 from torsioride_env.simulate import ContinuousRide, zoh
 
-from .controllers import CLIPPED_LQR_RHO, Controller, comfort_lqr_gain, reduced_coords
+from .controllers import CLIPPED_LQR_RHO, Controller, comfort_lqr_gain, comfort_lqr_gain_terrain
 
 #: default horizon (control steps): the best of N = 2, 3, 5 on the tuning terrains 20000-20002
 #: (3 x 10 s, unloaded, front and both; no evaluation terrain): front +0.08 / +0.03 / +0.03 %,
@@ -75,17 +75,27 @@ class _Plan:
     ``a_(-1)`` the applied damping observed now; without it ``c_k = c_cmd,k``."""
 
     def __init__(self, model, links, lo, hi, Tc: float, horizon: int, rho: float, lag=(0.0, 0.0),
-                 discount: float = 1.0):
+                 discount: float = 1.0, terrain_pole: float | None = None):
         self.model, self.N = model, int(horizon)
         bars = np.array([2 * i + s for i in links for s in (0, 1)])
         nl, nb, N = len(links), len(bars), int(horizon)
         self.nl, self.nb = nl, nb
         cr = ContinuousRide.build(model, filters=False)  # nominal damping inside (clipped_lqr's design)
         n2 = 2 * model.n
-        self.K = comfort_lqr_gain(ContinuousRide.build(model), bars, rho)[:, :n2]  # [q, qd] columns
-        A, B = zoh(cr.A, cr.B[:, 8 + bars], Tc)
+        Ac, Bc = cr.A, cr.B[:, 8 + bars]
+        if terrain_pole is None:
+            self.K = comfort_lqr_gain(ContinuousRide.build(model), bars, rho)[:, :n2]  # [q, qd] columns
+        else:  # lqg's design: the model with the observer's terrain states z' = -a z (x = [q, qd, z])
+            Kf = comfort_lqr_gain_terrain(ContinuousRide.build(model), bars, rho, terrain_pole)
+            self.K = np.hstack([Kf[:, :n2], Kf[:, -4:]])
+            a = float(terrain_pole)
+            Ac = np.block([[cr.A, cr.B[:, :4] - a * cr.B[:, 4:8]], [np.zeros((4, n2)), -a * np.eye(4)]])
+            Bc = np.vstack([Bc, np.zeros((4, len(bars)))])
+            n2 += 4
+        A, B = zoh(Ac, Bc, Tc)
         self.A, self.B = A, B
-        self.Jr = model.Jt[bars] @ np.hstack([np.zeros((model.n, model.n)), np.eye(model.n)])  # r = Jr x
+        self.Jr = np.zeros((len(bars), n2))
+        self.Jr[:, model.n:2 * model.n] = model.Jt[bars]  # bar rates r = Jr x
         self.ct_nom = model.ct_bar[bars[::2]].copy()
         self.lo, self.hi, self.span = lo, hi, hi - lo
         AP = [np.eye(n2)]
@@ -180,7 +190,8 @@ class _Vehicle:
 
 
 class SemiActiveMPC(Controller):
-    """Causal semi-active MPC on the full-state ("state", oracle) observation (module docstring).
+    """Causal semi-active MPC (module docstring) on either track: the oracle state decoded from
+    the ``state`` observation, or on ``sensors`` the Kalman filter of :mod:`agents.observer`.
 
     ``horizon``: N control steps (N = 1 with ``lag=False`` is clipped_lqr); ``rho``: the LQR effort
     weight (default ``CLIPPED_LQR_RHO`` of the set-up); ``eps``: OSQP's absolute and relative
@@ -188,13 +199,15 @@ class SemiActiveMPC(Controller):
     off by default); ``discount``: weight discount^k of the k-th deviation term (1 = the cost above).
     ``step_seconds`` accumulates the wall time per vehicle step (``time_per_step()``)."""
 
-    obs_mode = "state"
+    obs_mode = None  # any track
 
     def __init__(self, env, horizon: int = HORIZON, rho: float | None = None, eps: float = 1e-8, lag: bool = False,
                  discount: float = 1.0):
+        from .observer import state_source
+
         f = _face(env)
-        if f["config"].obs_mode != "state":
-            raise ValueError(f"controller 'mpc' needs obs_mode='state', the environment has {f['config'].obs_mode!r}")
+        self.src = state_source(env)
+        self.track = self.src.track
         if int(horizon) != horizon or horizon < 1:
             raise ValueError(f"horizon must be a positive integer (control steps), got {horizon!r}")
         axle = f["config"].axle
@@ -209,25 +222,26 @@ class SemiActiveMPC(Controller):
         if self.lag:  # the env's first-order actuator (TorsioRideEnv, Action Space)
             le = float(np.exp(-cfg.control_period / cfg.actuator_lag))
             lag_c = (cfg.actuator_lag / cfg.control_period * (1.0 - le), le)
+        tp = None
+        if self.track == "sensors":  # the observer's terrain states too (lqg's design)
+            tp = self.src.a_c
+            self.src.full = True
         self.plan = _Plan(m, f["links"], f["lo"], f["hi"], cfg.control_period, self.horizon, self.rho, lag_c,
-                          discount)
-        self.name = f"mpc_N{self.horizon}" + ("" if self.lag else "_nolag")
-        names, scale = f["obs_names"], f["obs_scale"]
-        kept = reduced_coords(m)
-        self.q_idx = np.array([names.index(f"q_{c}") for c in kept])
-        self.qd_idx = np.array([names.index(f"qd_{c}") for c in kept])
-        self.q_scale, self.qd_scale = scale[self.q_idx], scale[self.qd_idx]
+                          discount, tp)
+        self.name = "mpc"
+        names = f["obs_names"]
         self.c_idx = np.array([names.index(f"damping_link{i + 1}") for i in f["links"]])  # applied damping
         self.lo, self.hi = f["lo"], f["hi"]
         self.vehicles: list[_Vehicle] = []
         self.step_seconds, self.steps = 0.0, 0
 
     def describe(self):
-        return {"name": self.name, "obs_mode": "state", "horizon": self.horizon, "rho": self.rho, "lag": self.lag,
+        return {"name": self.name, "obs_mode": self.track, "horizon": self.horizon, "rho": self.rho, "lag": self.lag,
                 "seconds_per_step": self.time_per_step()}
 
     def reset(self):
         self.vehicles = []
+        self.src.reset()
 
     def time_per_step(self) -> float | None:
         return self.step_seconds / self.steps if self.steps else None
@@ -237,10 +251,11 @@ class SemiActiveMPC(Controller):
         rows = obs.reshape(-1, obs.shape[-1])
         while len(self.vehicles) < len(rows):
             self.vehicles.append(_Vehicle(self.plan, self.eps))
-        x = np.concatenate([rows[:, self.q_idx] * self.q_scale, rows[:, self.qd_idx] * self.qd_scale], axis=1)
         t0 = time.perf_counter()
+        x = self.src(rows)
         c_app = self.lo + (rows[:, self.c_idx] + 1.0) * 0.5 * (self.hi - self.lo)  # (obs: like the action)
         ct = np.array([v.step(xi, self.plan.Jr @ xi, ci) for v, xi, ci in zip(self.vehicles, x, c_app)])
+        self.src.commanded(ct)
         self.step_seconds += time.perf_counter() - t0
         self.steps += len(rows)
         a = np.clip(2.0 * (ct - self.lo) / (self.hi - self.lo) - 1.0, -1.0, 1.0).astype(np.float32)

@@ -59,6 +59,15 @@ class RideFace:
     def obs_scale(self) -> np.ndarray:
         return self.core.obs_scale.copy()
 
+    @property
+    def sensor_rms(self) -> tuple[np.ndarray, np.ndarray]:
+        """(noise rms, bias rms) in SI of each measured observation entry (the first
+        ``len(obs_names) - len(links)``): the ``sensors`` track's datasheet values times
+        ``sensor_noise`` / ``sensor_bias`` (:mod:`torsioride_env.envs.sensing`); zeros on the
+        oracle ``state`` track."""
+        noise, bias = self.core.sensor_rms
+        return noise.copy(), bias.copy()
+
     def action_to_ct(self, action) -> np.ndarray:
         """Commanded damping of actions (..., n_links): the environment's own map (clipped to
         [-1, 1] first; exact at the passive action)."""
