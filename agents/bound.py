@@ -442,3 +442,76 @@ def applied_damping(env, controller, seed: int) -> tuple[np.ndarray, float]:
         c_prev = np.asarray(info["ct_applied"], float)
         done = term or trunc
     return np.array(out), float(info["A8"])
+
+
+# ---------------------------------------------------------------------------------- commands through the lag
+def lag_apply(cmd: np.ndarray, c0, lag_mean: float, lag_end: float) -> np.ndarray:
+    """Applied damping (K, nl), the mean over each control step as the env's physics uses it, of
+    the commanded damping ``cmd`` (K, nl) through the env's first-order actuator from the applied
+    damping ``c0`` at the episode start (``RideConfig.lag_weights``; (0, 0): no lag)."""
+    cmd = np.asarray(cmd, float)
+    out = np.empty_like(cmd)
+    a = np.asarray(c0, float).copy()
+    for k in range(len(cmd)):
+        out[k] = cmd[k] + (a - cmd[k]) * lag_mean
+        a = cmd[k] + (a - cmd[k]) * lag_end
+    return out
+
+
+def lag_adjoint(g: np.ndarray, lag_mean: float, lag_end: float) -> np.ndarray:
+    """dJ/dcmd (K, nl) from dJ/d(applied) ``g`` (K, nl): the transpose of :func:`lag_apply`."""
+    out = np.empty_like(g)
+    p = np.zeros(g.shape[1])  # dJ/d(lag state at the end of step k)
+    for k in range(len(g) - 1, -1, -1):
+        out[k] = (1.0 - lag_mean) * g[k] + (1.0 - lag_end) * p
+        p = lag_mean * g[k] + lag_end * p
+    return out
+
+
+def solve_commands(P: BoundProblem, starts: dict, c0, lag, time_limit: float = 30.0, maxiter: int = 100000,
+                   ftol: float = 1e-12) -> dict:
+    """Best *commanded* schedule (K, nl) over L-BFGS-B runs from the named command schedules
+    ``starts`` (e.g. the realised commands of the best causal controllers on this terrain), with the
+    env's actuator lag ``lag`` = (lag_mean, lag_end) in the model, so that the schedule is exactly
+    what the env applies when replayed; ``time_limit`` s per start.  L-BFGS-B descends
+    monotonically, so the result is never worse on the model than its best start.  Returns
+    ``cmd``, ``J``, ``A8`` (the model's), ``start`` and per start ``A8_start``, ``A8``, iterations,
+    seconds, the projected-gradient norm at the end (``pg_norm``, in units of J per unit of the scaled
+    command, 0 at a stationary point) and the relative decrease of J over its last 10 iterations
+    (``last10_rel``): the optimality evidence."""
+    span = P.ct_max - P.ct_min
+    lm, le = (float(v) for v in lag)
+    best, report = None, {}
+    for name, cmd0 in starts.items():
+        u0 = np.clip((np.asarray(cmd0, float).reshape(P.K, P.nl) - P.ct_min) / span, 0.0, 1.0).ravel()
+        hist, t0 = [], time.perf_counter()
+        last = {}
+
+        def fun(u):
+            cmd = P.ct_min + u.reshape(P.K, P.nl) * span
+            fw = forward(P, lag_apply(cmd, c0, lm, le), keep=True)
+            g = lag_adjoint(gradient(P, fw), lm, le) * span
+            last.update(J=fw["J"], g=g.ravel())
+            return fw["J"], g.ravel()
+
+        def stop(intermediate_result):
+            hist.append(float(intermediate_result.fun))
+            if time.perf_counter() - t0 > time_limit:
+                raise StopIteration
+
+        J0 = fun(u0)[0]
+        r = minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * u0.size, callback=stop,
+                     options=dict(maxiter=maxiter, ftol=ftol, gtol=1e-14, maxcor=20))
+        u = np.clip(r.x, 0.0, 1.0)
+        J, g = fun(u)
+        pg = np.where((u <= 0.0) & (g > 0) | (u >= 1.0) & (g < 0), 0.0, g)
+        last10 = (hist[-11] - hist[-1]) / hist[-1] if len(hist) > 10 else None
+        cmd = P.ct_min + u.reshape(P.K, P.nl) * span
+        a8 = float(P.a8_factor * np.sqrt(J))
+        report[name] = {"A8_start": float(P.a8_factor * np.sqrt(J0)), "A8": a8, "iterations": int(r.nit),
+                        "seconds": time.perf_counter() - t0, "pg_norm": float(np.linalg.norm(pg)),
+                        "last10_rel": last10, "message": str(r.message)}
+        if best is None or J < best[1]:
+            best = (name, J, cmd)
+    name, J, cmd = best
+    return {"cmd": cmd, "J": J, "A8": float(P.a8_factor * np.sqrt(J)), "start": name, "starts": report}

@@ -41,6 +41,11 @@ def parse_args(argv, prog: str = "torsioride-evaluate"):
     p.add_argument("--controller", action="append", default=None, metavar="NAME",
                    help="built-in controller (repeatable, or comma-separated)")
     p.add_argument("--all", action="store_true", help="every built-in controller (and --policy if given)")
+    p.add_argument("--obs", default="sensors", choices=("sensors", "state"),
+                   help="evaluation track: sensors (realistic, default) or state (oracle); clipped_lqr always "
+                        "runs on state, lqg on sensors")
+    p.add_argument("--bound-seconds", type=float, default=None,
+                   help="L-BFGS-B seconds per terrain of the 'bound' controller (default 40)")
     p.add_argument("--seed", type=int, default=0, help="offset of the evaluation terrain seeds (10000 + seed + k)")
     p.add_argument("--episodes", type=int, default=4, help="number of evaluation terrains (default 4)")
     p.add_argument("--episode-s", type=float, default=None, help="episode length in s (default: the env's)")
@@ -86,6 +91,7 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
     if err:
         return fail(err)
     from .controllers import BUILTIN
+    BUILTIN = BUILTIN + ("bound",)  # noqa: N806 (the non-causal yardstick: agents.yardstick_eval)
     names: list[str] = []
     for c in args.controller or []:
         names += [s.strip() for s in c.split(",") if s.strip()]
@@ -93,7 +99,7 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
         if n not in BUILTIN:
             return fail(f"unknown controller {n!r}; choose from {', '.join(BUILTIN)} (or --policy PATH)")
     if args.all or (not names and args.policy is None):
-        names = list(BUILTIN)
+        names = [n for n in BUILTIN if n not in ("mpc", "bound")] + [n for n in names if n in ("mpc", "bound")]
     if "passive" not in names:
         names.insert(0, "passive")
     names = list(dict.fromkeys(names))
@@ -132,10 +138,12 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     seeds = eval_seeds(args.episodes, args.seed)
     policy = load_policy(args.policy, args.axle, args.load, trust_pickle=args.trust_pickle) if args.policy else None
 
-    runs = [(n, controller_obs_mode(n)) for n in names]
+    from .yardstick_eval import Recorder, run_bound, track_label, yardstick_table
+    want_bound = "bound" in names
+    runs = [(n, controller_obs_mode(n, args.obs)) for n in names if n != "bound"]
     if policy is not None:
         runs.append(("policy", policy.obs_mode))
-    results, described, seat = {}, {}, {}
+    results, described, seat, schedules, tracks = {}, {}, {}, {}, {}
     venvs: dict = {}
     record = args.plot is not None
     try:
@@ -158,7 +166,13 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
                 ctrl = policy
             else:
                 ctrl = make_controller(name, venv)
+            if want_bound:
+                ctrl = Recorder(ctrl)
+            tracks[name] = kw.get("obs_mode", "sensors")
+            print(f"{prog}: {name} on {track_label(tracks[name])} ...", file=sys.stderr, flush=True)
             res = run_episodes(ctrl, kw, seeds, record_seat=record, venv=venv)
+            if want_bound:
+                schedules[name] = ctrl.schedule()
             results[name] = summarise(res["episodes"])
             described[name] = ctrl.describe()
             if record and "seat" in res:
@@ -167,6 +181,17 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     finally:
         for v in venvs.values():
             v.close()
+    import numpy as np
+    if want_bound:
+        from .evaluation import with_time_limit
+        bkw = with_time_limit(dict(base, obs_mode=args.obs))
+        b = run_bound(bkw, seeds, {n: r["A8_per_episode"] for n, r in results.items()}, schedules,
+                      **({} if args.bound_seconds is None else {"seconds": args.bound_seconds}),
+                      log=lambda m: print(f"{prog}: {m}", file=sys.stderr, flush=True))
+        results["bound"] = {"A8": float(np.sqrt(np.mean(np.square(b["per_terrain"])))),
+                            "A8_per_episode": b["per_terrain"], "seeds": seeds, "bound": b}
+        described["bound"] = {"name": "bound", "obs_mode": None, "non_causal": True}
+        tracks["bound"] = "bound"
     add_changes(results)
     for n, d in described.items():
         results[n]["controller"] = d
@@ -178,8 +203,15 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
               "ct_range": c.ct_range, "envs": [json.loads(k) for k in sorted(venvs)],
               "policy": args.policy}
     print(f"TorsioRide-v0 axle={args.axle} load={args.load}, {args.episodes} evaluation terrains "
-          f"(seeds {seeds[0]}..{seeds[-1]})")
-    print(format_table(results))
+          f"(seeds {seeds[0]}..{seeds[-1]}), track {track_label(args.obs)}")
+    print(format_table({f"{n} [{track_label(tracks.get(n))}]": r for n, r in results.items() if n != "bound"}))
+    ytab, yjson = yardstick_table(results, tracks, np.random.default_rng(12))
+    print(ytab)
+    for n, r in results.items():
+        r["track"] = tracks.get(n)
+        r.update({k: v for k, v in yjson["summary"][n].items() if k in ("gap_closed",)})
+    config["obs"] = args.obs
+    config["comparisons"] = yjson["comparisons"]
     if args.json:
         Path(args.json).write_text(json.dumps({"controllers": results, "config": config}, indent=2, default=float))
         print(f"wrote {args.json}")

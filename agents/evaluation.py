@@ -154,14 +154,15 @@ def add_changes(results: dict) -> None:
 
 def format_table(results: dict) -> str:
     """Plain-text table of the summaries (one row per controller)."""
-    head = (f"{'controller':<15}" + "".join(f"{'aw_' + a:>9}" for a in AXES) + f"{'a_v':>8}{'A(8)':>8}{'dA8 %':>8}"
+    w = max([15] + [len(n) + 1 for n in results])  # (names may carry their track)
+    head = (f"{'controller':<{w}}" + "".join(f"{'aw_' + a:>9}" for a in AXES) + f"{'a_v':>8}{'A(8)':>8}{'dA8 %':>8}"
             + f"{'P_rms W':>10}{'trav rad':>10}")
     lines = [head, "-" * len(head)]
     for name, r in results.items():
         ch = r.get("A8_change_pct")
         p = r.get("damper_power_rms")
         t = r.get("travel_rms")
-        lines.append(f"{name:<15}" + "".join(f"{r['weighted'][a]:9.4f}" for a in AXES) + f"{r['a_v']:8.4f}{r['A8']:8.4f}"
+        lines.append(f"{name:<{w}}" + "".join(f"{r['weighted'][a]:9.4f}" for a in AXES) + f"{r['a_v']:8.4f}{r['A8']:8.4f}"
                      + (f"{ch:+8.1f}" if ch is not None else f"{'':>8}")
                      + (f"{p:10.1f}" if p is not None else f"{'n/a':>10}")
                      + (f"{t:10.4f}" if t is not None else f"{'n/a':>10}"))
