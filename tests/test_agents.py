@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 AXLES = ("front", "rear", "both")
-CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed", "clipped_lqr")
+CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed", "clipped_lqr", "lqg")
 
 
 def run(script, *args, timeout=300):
@@ -168,7 +168,9 @@ def test_controllers_interface_batch():
         env.step(a)
     env = gym.make("TorsioRide-v0", axle="rear", obs_mode="sensors")
     with pytest.raises(ValueError, match="state"):
-        make_controller("skyhook", env)
+        make_controller("clipped_lqr", env)  # the oracle law
+    with pytest.raises(ValueError, match="sensors"):
+        make_controller("lqg", gym.make("TorsioRide-v0", axle="rear", obs_mode="state"))
 
 
 def test_clipped_lqr_limits():

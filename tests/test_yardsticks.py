@@ -211,7 +211,23 @@ def test_mpc_horizon_one_is_clipped_lqr():
         obs, *_ = env.step(a_l)
 
 
-def test_mpc_runs_a_batch_and_rejects_sensors():
+def test_mpc_horizon_one_is_lqg_on_sensors():
+    """On the sensors track the MPC and lqg share the Kalman filter and the design: N = 1 is lqg."""
+    from agents.mpc import SemiActiveMPC
+
+    env = gym.make("TorsioRide-v0", axle="front", episode_s=1.0)
+    lqg = make_controller("lqg", env)
+    mpc = SemiActiveMPC(env, horizon=1, lag=False)
+    obs, _ = env.reset(seed=10001)
+    diff = []
+    for _ in range(100):
+        a_l, a_m = lqg(obs), mpc(obs)
+        diff.append(np.max(np.abs(a_l - a_m)))
+        obs, *_ = env.step(a_l)
+    assert max(diff) < 2e-5
+
+
+def test_mpc_runs_a_batch_on_both_tracks():
     from agents.mpc import SemiActiveMPC
 
     env = _env("front", 0.5)
@@ -221,7 +237,10 @@ def test_mpc_runs_a_batch_and_rejects_sensors():
     one = run_episodes(SemiActiveMPC(env, horizon=4, lag=False), kw, [10001])["episodes"]
     assert both[1]["A8"] == pytest.approx(one[0]["A8"], rel=1e-6)  # vehicles are independent
     assert mpc.time_per_step() > 0
-    with pytest.raises(ValueError, match="obs_mode='state'"):
-        SemiActiveMPC(gym.make("TorsioRide-v0", axle="front"), horizon=3)
+    kws = dict(kw, obs_mode="sensors")
+    ms = SemiActiveMPC(gym.make("TorsioRide-v0", **kws), horizon=3)
+    both_s = run_episodes(ms, kws, [10000, 10001])["episodes"]
+    one_s = run_episodes(SemiActiveMPC(gym.make("TorsioRide-v0", **kws), horizon=3), kws, [10001])["episodes"]
+    assert both_s[1]["A8"] == pytest.approx(one_s[0]["A8"], rel=1e-6)  # the observer too
     with pytest.raises(ValueError, match="horizon"):
         SemiActiveMPC(env, horizon=0)
