@@ -9,7 +9,8 @@ Units: A(8) in m/s^2 (4 h exposure), changes in %, gap closed as a fraction, tim
   tables label each row with its track.
 * ``bound``: on each terrain, the best *commanded* damping schedule found by L-BFGS-B on the env's
   exact discrete model with its actuator lag (:func:`agents.bound.solve_commands`), started from
-  the realised commands of the best two causal controllers of this evaluation on that terrain;
+  the realised commands of the best causal controller of this evaluation on that terrain
+  (``1 - PASSIVE_SHARE`` of the time) and from the constant nominal command (``PASSIVE_SHARE``);
   terrains are solved in parallel processes (``workers``).  The reported A(8) is the schedule
   replayed through the environment.  The descent is monotone on the model, which is the env's to
   rounding, so the bound is below every causal controller on every terrain; should the replay of
@@ -28,7 +29,11 @@ import numpy as np
 #: L-BFGS-B seconds per terrain of the bound (split over its starts)
 BOUND_SECONDS = 40.0
 #: causal controllers whose realised schedules start the bound, per terrain (best first)
-BOUND_STARTS = 2
+BOUND_STARTS = 1
+#: share of the bound's time given to the start from the constant nominal (passive) command, which
+#: reaches deeper optima than a causal controller's schedule (docs/agents.md); the rest goes to the
+#: causal starts (which make the bound below every causal controller)
+PASSIVE_SHARE = 0.6
 
 
 def track_label(mode: str | None) -> str:
@@ -76,7 +81,14 @@ def _bound_one(job):
         u = env.unwrapped
         P, _ = B.problem_from_env(env, seed)
         cmds = {name: u.action_to_ct(a) for name, a in starts.items()}
-        res = B.solve_commands(P, cmds, u.ct_nominal, u.config.lag_weights, time_limit=seconds / max(len(cmds), 1))
+        res = B.solve_commands(P, cmds, u.ct_nominal, u.config.lag_weights,
+                               time_limit=(1.0 - PASSIVE_SHARE) * seconds / max(len(cmds), 1))
+        if PASSIVE_SHARE > 0:
+            rp = B.solve_commands(P, {"passive_constant": np.tile(u.ct_nominal, (P.K, 1))}, u.ct_nominal,
+                                  u.config.lag_weights, time_limit=PASSIVE_SHARE * seconds)
+            res["starts"].update(rp["starts"])
+            if rp["J"] < res["J"]:
+                res.update({k: rp[k] for k in ("cmd", "J", "A8", "start")})
         env.close()
     return seed, res["A8"], u.ct_to_action(res["cmd"]), {"start": res["start"], "starts": res["starts"]}
 
@@ -98,7 +110,7 @@ def run_bound(env_kw: dict, seeds: list, per_terrain: dict, schedules: dict, sec
         jobs.append((env_kw, int(s), {names[i]: schedules[names[i]][j] for i in order}, float(seconds)))
     workers = workers or min(len(jobs), max(1, min(2, os.cpu_count() or 1)))
     log(f"bound: {len(jobs)} terrains, {seconds:.0f} s each, {workers} processes, starts from the best "
-        f"{BOUND_STARTS} causal schedules per terrain")
+        f"causal schedule of each terrain and from the passive one")
     out = {}
     if workers > 1:
         with ProcessPoolExecutor(workers) as ex:

@@ -1,6 +1,6 @@
 """The environment's public face (issue 11): controllers, agents and evaluation use only
 ``config``, ``model``, ``links``, ``ct_nominal``, ``ct_bounds``, ``action_to_ct``,
-``ct_to_action``, ``passive_action``, ``obs_names``, ``obs_scale`` (and the spaces)."""
+``ct_to_action``, ``passive_action``, ``obs_names``, ``obs_scale``, ``sensor_rms`` (and the spaces)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from torsioride_env.envs import TorsioRideEnv, TorsioRideVectorEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 FACE = ("config", "model", "links", "ct_nominal", "ct_bounds", "action_to_ct", "ct_to_action", "passive_action",
-        "obs_names", "obs_scale", "action_space", "observation_space")
+        "obs_names", "obs_scale", "sensor_rms", "action_space", "observation_space")
 
 
 def _face(env) -> SimpleNamespace:
@@ -26,14 +26,16 @@ def _face(env) -> SimpleNamespace:
     return SimpleNamespace(**{k: getattr(u, k) for k in FACE})
 
 
-@pytest.mark.parametrize("axle", ["front", "rear", "both"])
-def test_every_controller_builds_from_the_public_face_alone(axle):
-    env = TorsioRideEnv(axle=axle, obs_mode="state", episode_s=1.0, preroll_s=0.5)
+@pytest.mark.parametrize("axle,mode", [("front", "state"), ("rear", "state"), ("both", "state"), ("rear", "sensors")])
+def test_every_controller_builds_from_the_public_face_alone(axle, mode):
+    env = TorsioRideEnv(axle=axle, obs_mode=mode, episode_s=1.0, preroll_s=0.5)
     env.reset(seed=4)
     obs = [env.step(env.passive_action())[0] for _ in range(20)]
     obs = np.array(obs)
     face = _face(env)
     for name in BUILTIN:
+        if controller_obs_mode(name, mode) not in (None, mode):
+            continue
         a, b = make_controller(name, env), make_controller(name, face)
         assert a.describe() == b.describe()
         for o in obs:

@@ -49,7 +49,7 @@ class TorsioRideEnv(RideFace, gym.Env):
     The public face (``env.unwrapped``; also on :class:`TorsioRideVectorEnv`): ``config``
     (:class:`RideConfig`), ``model`` (the :class:`torsioride_env.model.RideModel`), ``links``,
     ``ct_nominal``, ``ct_bounds``, ``action_to_ct``, ``ct_to_action``, ``passive_action``,
-    ``obs_names``, ``obs_scale``, and for the single env ``vehicle_state()``.
+    ``obs_names``, ``obs_scale``, ``sensor_rms``, and for the single env ``vehicle_state()``.
 
     ## Action Space
     ``Box(-1, 1, (n,), float32)``, one entry per suspension link of the suspended axle(s): links
@@ -70,17 +70,25 @@ class TorsioRideEnv(RideFace, gym.Env):
     extreme events such as repeated lift-off); the ``damping_link{i}`` entries are the applied damping
     mapped like the action, in ``[-1, 1]`` (scale NaN: use ``env.unwrapped.ct_from_unit``).
 
-    ``obs_mode="sensors"`` (default; what a controller on the machine can measure):
+    ``obs_mode="sensors"`` (default, the realistic track: what a skidder can carry, with sensor
+    noise, a per-episode bias and a one-control-step delay, :mod:`torsioride_env.envs.sensing`):
 
-    | entries | name | SI unit | scale |
-    |---|---|---|---|
-    | 3 | ``acc_x, acc_y, acc_z``: cabin-floor (seat) accelerometer, raw | m/s^2 | 5 |
-    | 2 | ``gyro_roll_rate, gyro_pitch_rate``: chassis angular rates | rad/s | 0.5 |
-    | n | ``bar_rot_link{i}``: relative rotation of link i's chassis-side bar | rad | 0.05 |
-    | n | ``bar_rate_link{i}``: its rotation rate | rad/s | 0.5 |
-    | n | ``damping_link{i}``: applied damping, normalised like the action | - | - |
+    | entries | name | SI unit | scale | noise rms | bias rms |
+    |---|---|---|---|---|---|
+    | 3 | ``acc_x, acc_y, acc_z``: cab-floor (seat base) accelerometer, raw | m/s^2 | 5 | 0.02 | 0.05 |
+    | 2 | ``gyro_roll_rate, gyro_pitch_rate``: chassis angular rates | rad/s | 0.5 | 0.002 | 0.005 |
+    | n | ``axle_acc_link{i}``: vertical acceleration of the axle above wheel i | m/s^2 | 20 | 0.05 | 0.1 |
+    | n | ``bar_rot_link{i}``: relative rotation of link i's chassis-side bar (encoder) | rad | 0.05 | 4.4e-4 | 1e-3 |
+    | n | ``bar_rate_link{i}``: its rotation rate | rad/s | 0.5 | 0.003 | 0.007 |
+    | n | ``damping_link{i}``: applied damping, normalised like the action (exact, undelayed) | - | - | - | - |
 
-    ``obs_mode="state"`` (research, full-state baselines): ``q_<coord>`` (23) and ``qd_<coord>`` (23),
+    ``sensor_noise`` and ``sensor_bias`` multiply the noise and bias columns (0: none),
+    ``sensor_delay`` is the delay in control steps (default 1); ``env.unwrapped.sensor_rms`` gives
+    the values in use.  The noise and the bias come from the vehicle's seeded Generator (after the
+    terrain).
+
+    ``obs_mode="state"`` (the *oracle* track, for research and full-state baselines; exact and
+    undelayed, the sensor settings do not apply): ``q_<coord>`` (23) and ``qd_<coord>`` (23),
     the displacements and rates of all 23 full coordinates (``torsioride_env.model.COORDS``; scales
     0.05 m, 0.05 rad, 0.5 m/s, 0.5 rad/s), ``iso_w_<axis>`` and ``iso_u_<axis>`` (10), the outputs of
     the streaming ISO weighting (Wd, Wd, Wk, We, We) and band-limiting filters at the seat (scale
@@ -135,7 +143,9 @@ class TorsioRideEnv(RideFace, gym.Env):
     | ``preroll_s`` | float | 5.0 | passive pre-roll before the episode, s |
     | ``ct_range`` | (float, float) | (0.1, 10.0) | (Ct_min, Ct_max) as multiples of the nominal Ct, lo <= 1 <= hi |
     | ``actuator_lag`` | float | 0.015 | first-order time constant of the damper, s (0 = none) |
-    | ``obs_mode`` | str | ``"sensors"`` | ``"sensors"`` or ``"state"`` |
+    | ``obs_mode`` | str | ``"sensors"`` | ``"sensors"`` (realistic) or ``"state"`` (oracle) |
+    | ``sensor_noise``, ``sensor_bias`` | float | 1.0 | multiples of the datasheet noise / bias rms (sensors track), [0, 100] |
+    | ``sensor_delay`` | int | 1 | measurement delay of the sensors track, control steps, 0-10 |
     | ``a_ref`` | float | 1.0 | reference acceleration of the reward, m/s^2 |
     | ``w_rot``, ``w_travel``, ``w_rate`` | float | 0.0 | weights of the optional reward terms |
     | ``render_mode`` | str | None | ``"rgb_array"`` |
