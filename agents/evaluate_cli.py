@@ -138,11 +138,10 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     seeds = eval_seeds(args.episodes, args.seed)
     policy = load_policy(args.policy, args.axle, args.load, trust_pickle=args.trust_pickle) if args.policy else None
 
-    from .yardstick_eval import Recorder, run_bound, track_label, yardstick_table
+    from .yardstick_eval import Recorder, add_bound, track_label, yardstick_report
     want_bound = "bound" in names
     runs = [(n, controller_obs_mode(n, args.obs)) for n in names if n != "bound"]
-    if policy is not None:
-        runs.append(("policy", policy.obs_mode))
+    runs += [("policy", policy.obs_mode)] if policy is not None else []
     results, described, seat, schedules, tracks = {}, {}, {}, {}, {}
     venvs: dict = {}
     record = args.plot is not None
@@ -166,8 +165,7 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
                 ctrl = policy
             else:
                 ctrl = make_controller(name, venv)
-            if want_bound:
-                ctrl = Recorder(ctrl)
+            ctrl = Recorder(ctrl) if want_bound else ctrl  # (the bound starts from the realised schedules)
             tracks[name] = kw.get("obs_mode", "sensors")
             print(f"{prog}: {name} on {track_label(tracks[name])} ...", file=sys.stderr, flush=True)
             res = run_episodes(ctrl, kw, seeds, record_seat=record, venv=venv)
@@ -181,17 +179,9 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     finally:
         for v in venvs.values():
             v.close()
-    import numpy as np
     if want_bound:
-        from .evaluation import with_time_limit
-        bkw = with_time_limit(dict(base, obs_mode=args.obs))
-        b = run_bound(bkw, seeds, {n: r["A8_per_episode"] for n, r in results.items()}, schedules,
-                      **({} if args.bound_seconds is None else {"seconds": args.bound_seconds}),
-                      log=lambda m: print(f"{prog}: {m}", file=sys.stderr, flush=True))
-        results["bound"] = {"A8": float(np.sqrt(np.mean(np.square(b["per_terrain"])))),
-                            "A8_per_episode": b["per_terrain"], "seeds": seeds, "bound": b}
-        described["bound"] = {"name": "bound", "obs_mode": None, "non_causal": True}
-        tracks["bound"] = "bound"
+        add_bound(results, described, tracks, base, args.obs, seeds, schedules, args.bound_seconds,
+                  lambda m: print(f"{prog}: {m}", file=sys.stderr, flush=True))
     add_changes(results)
     for n, d in described.items():
         results[n]["controller"] = d
@@ -204,14 +194,7 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
               "policy": args.policy}
     print(f"TorsioRide-v0 axle={args.axle} load={args.load}, {args.episodes} evaluation terrains "
           f"(seeds {seeds[0]}..{seeds[-1]}), track {track_label(args.obs)}")
-    print(format_table({f"{n} [{track_label(tracks.get(n))}]": r for n, r in results.items() if n != "bound"}))
-    ytab, yjson = yardstick_table(results, tracks, np.random.default_rng(12))
-    print(ytab)
-    for n, r in results.items():
-        r["track"] = tracks.get(n)
-        r.update({k: v for k, v in yjson["summary"][n].items() if k in ("gap_closed",)})
-    config["obs"] = args.obs
-    config["comparisons"] = yjson["comparisons"]
+    print(yardstick_report(results, tracks, config, args.obs, format_table))
     if args.json:
         Path(args.json).write_text(json.dumps({"controllers": results, "config": config}, indent=2, default=float))
         print(f"wrote {args.json}")

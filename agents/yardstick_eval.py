@@ -169,3 +169,31 @@ def yardstick_table(results: dict, tracks: dict, rng) -> tuple[str, dict]:
     lines.append("95 % bootstrap intervals over the terrains (paired for the changes); gap closed: passive = 0, "
                  "bound = 1" if has_bound else "95 % bootstrap intervals over the terrains (paired for the changes)")
     return "\n".join(lines), {"summary": summ, "comparisons": cmp_}
+
+
+def add_bound(results: dict, described: dict, tracks: dict, base: dict, obs: str, seeds: list, schedules: dict,
+              seconds: float | None, log) -> None:
+    """Run the bound (:func:`run_bound`) on the evaluation's terrains and add it to the results."""
+    from .evaluation import with_time_limit
+
+    b = run_bound(with_time_limit(dict(base, obs_mode=obs)), seeds, {n: r["A8_per_episode"] for n, r in results.items()},
+                  schedules, **({} if seconds is None else {"seconds": seconds}), log=log)
+    results["bound"] = {"A8": float(np.sqrt(np.mean(np.square(b["per_terrain"])))),
+                        "A8_per_episode": b["per_terrain"], "seeds": list(seeds), "bound": b}
+    described["bound"] = {"name": "bound", "obs_mode": None, "non_causal": True}
+    tracks["bound"] = "bound"
+
+
+def yardstick_report(results: dict, tracks: dict, config: dict, obs: str, format_table) -> str:
+    """The evaluation's tables (rows labelled with their track) and its JSON additions: per
+    controller ``track`` and ``gap_closed``, in ``config`` the track ``obs`` and the MPC's paired
+    ``comparisons``."""
+    txt = format_table({f"{n} [{track_label(tracks.get(n))}]": r for n, r in results.items() if n != "bound"})
+    ytab, yjson = yardstick_table(results, tracks, np.random.default_rng(12))
+    for n, r in results.items():
+        r["track"] = tracks.get(n)
+        if "gap_closed" in yjson["summary"][n]:
+            r["gap_closed"] = yjson["summary"][n]["gap_closed"]
+    config["obs"] = obs
+    config["comparisons"] = yjson["comparisons"]
+    return txt + "\n" + ytab
