@@ -244,3 +244,32 @@ def test_mpc_runs_a_batch_on_both_tracks():
     assert both_s[1]["A8"] == pytest.approx(one_s[0]["A8"], rel=1e-6)  # the observer too
     with pytest.raises(ValueError, match="horizon"):
         SemiActiveMPC(env, horizon=0)
+
+
+# ---------------------------------------------------------------------------------- bound over commands (evaluate.py)
+def test_lag_adjoint_is_the_transpose_of_the_lag():
+    rng = np.random.default_rng(3)
+    lm, le = 0.55, 0.51
+    x, y = rng.normal(size=(40, 2)), rng.normal(size=(40, 2))
+    c0 = np.zeros(2)  # (the map is affine in c0: its linear part)
+    assert np.sum(B.lag_apply(x, c0, lm, le) * y) == pytest.approx(np.sum(x * B.lag_adjoint(y, lm, le)), rel=1e-12)
+    assert np.allclose(B.lag_apply(x, c0, 0.0, 0.0), x)
+
+
+def test_command_bound_improves_its_start_and_replays_exactly_in_the_lagged_env(front_problem):
+    """Through the default 15 ms actuator lag: the commands found are never worse than the start
+    (a causal controller's realised commands) and the env, replaying them, gives the model's A(8)."""
+    env, P, _ = front_problem
+    u = env.unwrapped
+    kw = dict(axle="front", obs_mode="state", episode_s=1.0, max_episode_steps=100)
+    from agents.yardstick_eval import Recorder
+
+    rec = Recorder(make_controller("clipped_lqr", env))
+    a8_lqr = run_episodes(rec, kw, [10000])["episodes"][0]["A8"]
+    cmd0 = u.action_to_ct(rec.schedule()[0])
+    res = B.solve_commands(P, {"clipped_lqr": cmd0}, u.ct_nominal, u.config.lag_weights, time_limit=10.0)
+    assert res["starts"]["clipped_lqr"]["A8_start"] == pytest.approx(a8_lqr, rel=1e-6)
+    assert res["A8"] < a8_lqr
+    replay = run_episodes(B.ScheduleController(u.ct_to_action(res["cmd"])[None]), kw, [10000])["episodes"][0]["A8"]
+    assert replay == pytest.approx(res["A8"], rel=1e-5)
+    assert replay < a8_lqr
