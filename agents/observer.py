@@ -27,7 +27,11 @@ damping it commanded (:meth:`commanded`), which the filter needs for its predict
     accelerometers with their input feed-through, gyros, bar rotations and rates), noise
     ``sensor_rms`` (bias treated as noise), delayed by ``config.sensor_delay`` control steps: the
     measurement updates the estimate of the instant it was taken, which is then predicted forward;
-  - gain: the steady-state Kalman gain (``scipy.linalg.solve_discrete_are``) of the nominal model.
+  - gain: a time-varying Kalman filter, the covariance propagated per vehicle through the
+    prediction's (damping-dependent) linear map and updated with the damping-dependent
+    measurement rows; it starts from the steady-state prior at the nominal damping
+    (``scipy.linalg.solve_discrete_are``).  (A fixed steady-state gain diverged under bang-bang
+    damping.)
 """
 
 from __future__ import annotations
