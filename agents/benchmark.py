@@ -36,21 +36,28 @@ def _key(kw: dict) -> str:
 
 
 def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, design="nominal",
-                    record_seat: bool = False, jobs: int = 1, log=None) -> dict:
+                    record_seat: bool = False, jobs: int = 1, log=None, track: str | None = None,
+                    record_schedules: bool = False) -> dict:
     """Run the built-in controllers ``names`` (and ``policy``, a PolicyController, as "policy")
     on the terrains ``seeds``; ``env_kwargs`` are the evaluation environment's arguments (a
     controller needing another observation mode gets it).  Returns ``{"episodes", "described",
-    "seat" (if recorded), "envs" (the evaluation environments' kwargs), "config" (a RideConfig)}``."""
+    "seat" (if recorded), "envs" (the evaluation environments' kwargs), "config" (a RideConfig)}``.
+    ``track``: the evaluation track (``sensors`` / ``state``; :func:`agents.controllers.controller_obs_mode`);
+    ``record_schedules``: also ``"schedules"`` {name: actions (terrains, steps, links)}, the starts of
+    the non-causal bound (:mod:`agents.yardstick_eval`)."""
     from .controllers import controller_obs_mode
 
     names = list(names)
     if jobs > 1 and len(names) > 1:
-        return _run_parallel(names, env_kwargs, seeds, policy, design, record_seat, jobs, log)
+        return _run_parallel(names, env_kwargs, seeds, policy, design, record_seat, jobs, log, track,
+                             record_schedules)
     from .evaluation import make_vec_env, run_episodes
     from .outputs import run_meta
 
-    runs = [(n, controller_obs_mode(n)) for n in names] + ([("policy", policy.obs_mode)] if policy else [])
-    out = {"episodes": {}, "described": {}, "seat": {}, "signals": {}, "meta": {},
+    from .yardstick_eval import Recorder
+
+    runs = [(n, controller_obs_mode(n, track)) for n in names] + ([("policy", policy.obs_mode)] if policy else [])
+    out = {"episodes": {}, "described": {}, "seat": {}, "signals": {}, "meta": {}, "schedules": {},
            "controllers": {}}  # controllers: the objects (not JSON)
     venvs: dict = {}
     try:
@@ -77,7 +84,12 @@ def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, desi
                 ctrl = policy
             else:
                 ctrl = make_designed(name, venv, design_kwargs(kw, design))
+            if log:
+                log(f"  {name} on the {kw.get('obs_mode', 'sensors')} track ...")
+            ctrl = Recorder(ctrl) if record_schedules else ctrl  # (the bound starts from the realised schedules)
             res = run_episodes(ctrl, kw, seeds, record_seat=record_seat, venv=venv)
+            if record_schedules:
+                out["schedules"][name] = ctrl.schedule()
             out["episodes"][name] = res["episodes"]
             out["described"][name] = ctrl.describe()
             out["controllers"][name] = ctrl
@@ -107,13 +119,13 @@ def policy_env_overrides(policy) -> dict:
 
 
 def _worker(args):
-    names, env_kwargs, seeds, design, record_seat = args
+    names, env_kwargs, seeds, design, record_seat, track, record_schedules = args
     import torch
     from threadpoolctl import threadpool_limits
 
     torch.set_num_threads(1)
     with threadpool_limits(limits=1, user_api="blas"):
-        r = run_controllers(names, env_kwargs, seeds, None, design, record_seat, 1)
+        r = run_controllers(names, env_kwargs, seeds, None, design, record_seat, 1, None, track, record_schedules)
     r["config"] = None  # (the parent has its own)
     r["controllers"] = {}
     return r
@@ -130,21 +142,23 @@ def _groups(names, jobs: int) -> list[list[str]]:
     return [g for g in groups if g]
 
 
-def _run_parallel(names, env_kwargs, seeds, policy, design, record_seat, jobs, log) -> dict:
+def _run_parallel(names, env_kwargs, seeds, policy, design, record_seat, jobs, log, track=None,
+                  record_schedules=False) -> dict:
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     groups = _groups(names, jobs)
     own, rest = groups[0], groups[1:]
     with ProcessPoolExecutor(max_workers=len(rest), mp_context=mp.get_context("spawn")) as ex:
-        futs = [ex.submit(_worker, (g, env_kwargs, seeds, design, record_seat)) for g in rest]
-        first = run_controllers(own, env_kwargs, seeds, policy, design, record_seat, 1, log)
+        futs = [ex.submit(_worker, (g, env_kwargs, seeds, design, record_seat, track, record_schedules))
+                for g in rest]
+        first = run_controllers(own, env_kwargs, seeds, policy, design, record_seat, 1, log, track, record_schedules)
         parts = [first] + [f.result() for f in futs]
-    out = {"episodes": {}, "described": {}, "seat": {}, "signals": {}, "meta": {}, "config": first["config"],
-           "controllers": first["controllers"]}
+    out = {"episodes": {}, "described": {}, "seat": {}, "signals": {}, "meta": {}, "schedules": {},
+           "config": first["config"], "controllers": first["controllers"]}
     envs = {}
     for p in parts:
-        for k in ("episodes", "described", "seat", "signals", "meta", "obs_modes"):
+        for k in ("episodes", "described", "seat", "signals", "meta", "schedules", "obs_modes"):
             out.setdefault(k, {}).update(p.get(k, {}))
         envs.update({_key(e): e for e in p["envs"]})
     order = [n for n in names] + (["policy"] if policy else [])

@@ -42,6 +42,11 @@ def parse_args(argv, prog: str = "torsioride-evaluate"):
     p.add_argument("--controller", action="append", default=None, metavar="NAME",
                    help="built-in controller (repeatable, or comma-separated)")
     p.add_argument("--all", action="store_true", help="every built-in controller (and --policy if given)")
+    p.add_argument("--obs", default="sensors", choices=("sensors", "state"),
+                   help="evaluation track: sensors (realistic, default) or state (oracle); clipped_lqr always "
+                        "runs on state, lqg on sensors")
+    p.add_argument("--bound-seconds", type=float, default=None,
+                   help="L-BFGS-B seconds per terrain of the 'bound' controller (default 40)")
     p.add_argument("--seed", type=int, default=0, help="offset of the evaluation terrain seeds (10000 + seed + k)")
     p.add_argument("--episodes", type=int, default=16, help="number of evaluation terrains (default 16)")
     p.add_argument("--episode-s", type=float, default=None, help="episode length in s (default: the env's)")
@@ -109,6 +114,7 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
     if err:
         return fail(err)
     from .controllers import BUILTIN
+    BUILTIN = BUILTIN + ("bound",)  # noqa: N806 (the non-causal yardstick: agents.yardstick_eval)
     names: list[str] = []
     for c in args.controller or []:
         names += [s.strip() for s in c.split(",") if s.strip()]
@@ -116,7 +122,7 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
         if n not in BUILTIN:
             return fail(f"unknown controller {n!r}; choose from {', '.join(BUILTIN)} (or --policy PATH)")
     if args.all or (not names and args.policy is None):
-        names = list(BUILTIN)
+        names = [n for n in BUILTIN if n not in ("mpc", "bound")] + [n for n in names if n in ("mpc", "bound")]
     if "passive" not in names:
         names.insert(0, "passive")
     names = list(dict.fromkeys(names))
@@ -164,9 +170,16 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     policy = load_policy(args.policy, args.axle, args.load, trust_pickle=args.trust_pickle) if args.policy else None
     if policy is not None and policy_env_overrides(policy):
         print(f"{prog}: note: the policy runs with its training settings {policy_env_overrides(policy)}", file=sys.stderr)
+    from .yardstick_eval import add_bound, track_label, yardstick_report
+    want_bound = "bound" in names
     record = args.plot is not None or args.export_signals is not None
-    run = run_controllers(names, base, seeds, policy, design, record_seat=record, jobs=args.jobs, log=log)
+    run = run_controllers([n for n in names if n != "bound"], base, seeds, policy, design, record_seat=record,
+                          jobs=args.jobs, log=log, track=args.obs, record_schedules=want_bound)
+    bound_record = add_bound(run, base, args.obs, seeds, args.bound_seconds, log) if want_bound else None
     results = controller_results(run)
+    if bound_record is not None:
+        results["bound"]["bound"] = bound_record
+    tracks = dict(run.get("obs_modes", {}))
     c = run["config"]  # the environment's validated configuration
     config = {"axle": args.axle, "load": args.load, "speed_kmh": c.speed_kmh,
               "episodes": args.episodes, "seeds": seeds, "terrain_seeds": seeds, "env_kwargs": base,
@@ -174,8 +187,8 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
               "ct_range": c.ct_range, "envs": run["envs"], "policy": args.policy, "design": design,
               "statistics": STATISTICS_NOTE}
     print(f"TorsioRide-v0 axle={args.axle} load={args.load}, {args.episodes} evaluation terrains "
-          f"(seeds {seeds[0]}..{seeds[-1]})")
-    print(format_table(results))
+          f"(seeds {seeds[0]}..{seeds[-1]}), track {track_label(args.obs)}")
+    print(yardstick_report(results, tracks, config, args.obs, format_table))
     if args.json:
         Path(args.json).write_text(json.dumps({"controllers": results, "config": config}, indent=2, default=float))
         print(f"wrote {args.json}")

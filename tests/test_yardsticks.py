@@ -211,7 +211,23 @@ def test_mpc_horizon_one_is_clipped_lqr():
         obs, *_ = env.step(a_l)
 
 
-def test_mpc_runs_a_batch_and_rejects_sensors():
+def test_mpc_horizon_one_is_lqg_on_sensors():
+    """On the sensors track the MPC and lqg share the Kalman filter and the design: N = 1 is lqg."""
+    from agents.mpc import SemiActiveMPC
+
+    env = gym.make("TorsioRide-v0", axle="front", episode_s=1.0)
+    lqg = make_controller("lqg", env)
+    mpc = SemiActiveMPC(env, horizon=1, lag=False)
+    obs, _ = env.reset(seed=10001)
+    diff = []
+    for _ in range(100):
+        a_l, a_m = lqg(obs), mpc(obs)
+        diff.append(np.max(np.abs(a_l - a_m)))
+        obs, *_ = env.step(a_l)
+    assert max(diff) < 2e-5
+
+
+def test_mpc_runs_a_batch_on_both_tracks():
     from agents.mpc import SemiActiveMPC
 
     env = _env("front", 0.5)
@@ -221,7 +237,39 @@ def test_mpc_runs_a_batch_and_rejects_sensors():
     one = run_episodes(SemiActiveMPC(env, horizon=4, lag=False), kw, [10001])["episodes"]
     assert both[1]["A8"] == pytest.approx(one[0]["A8"], rel=1e-6)  # vehicles are independent
     assert mpc.time_per_step() > 0
-    with pytest.raises(ValueError, match="obs_mode='state'"):
-        SemiActiveMPC(gym.make("TorsioRide-v0", axle="front"), horizon=3)
+    kws = dict(kw, obs_mode="sensors")
+    ms = SemiActiveMPC(gym.make("TorsioRide-v0", **kws), horizon=3)
+    both_s = run_episodes(ms, kws, [10000, 10001])["episodes"]
+    one_s = run_episodes(SemiActiveMPC(gym.make("TorsioRide-v0", **kws), horizon=3), kws, [10001])["episodes"]
+    assert both_s[1]["A8"] == pytest.approx(one_s[0]["A8"], rel=1e-6)  # the observer too
     with pytest.raises(ValueError, match="horizon"):
         SemiActiveMPC(env, horizon=0)
+
+
+# ---------------------------------------------------------------------------------- bound over commands (evaluate.py)
+def test_lag_adjoint_is_the_transpose_of_the_lag():
+    rng = np.random.default_rng(3)
+    lm, le = 0.55, 0.51
+    x, y = rng.normal(size=(40, 2)), rng.normal(size=(40, 2))
+    c0 = np.zeros(2)  # (the map is affine in c0: its linear part)
+    assert np.sum(B.lag_apply(x, c0, lm, le) * y) == pytest.approx(np.sum(x * B.lag_adjoint(y, lm, le)), rel=1e-12)
+    assert np.allclose(B.lag_apply(x, c0, 0.0, 0.0), x)
+
+
+def test_command_bound_improves_its_start_and_replays_exactly_in_the_lagged_env(front_problem):
+    """Through the default 15 ms actuator lag: the commands found are never worse than the start
+    (a causal controller's realised commands) and the env, replaying them, gives the model's A(8)."""
+    env, P, _ = front_problem
+    u = env.unwrapped
+    kw = dict(axle="front", obs_mode="state", episode_s=1.0, max_episode_steps=100)
+    from agents.yardstick_eval import Recorder
+
+    rec = Recorder(make_controller("clipped_lqr", env))
+    a8_lqr = run_episodes(rec, kw, [10000])["episodes"][0]["A8"]
+    cmd0 = u.action_to_ct(rec.schedule()[0])
+    res = B.solve_commands(P, {"clipped_lqr": cmd0}, u.ct_nominal, u.config.lag_weights, time_limit=10.0)
+    assert res["starts"]["clipped_lqr"]["A8_start"] == pytest.approx(a8_lqr, rel=1e-6)
+    assert res["A8"] < a8_lqr
+    replay = run_episodes(B.ScheduleController(u.ct_to_action(res["cmd"])[None]), kw, [10000])["episodes"][0]["A8"]
+    assert replay == pytest.approx(res["A8"], rel=1e-5)
+    assert replay < a8_lqr

@@ -65,6 +65,9 @@ class RideConfig:
     stop_clearance: float | None = None
     params_seed: int | None = None
     params_spread: float = 0.15
+    sensor_noise: float = 1.0
+    sensor_bias: float = 1.0
+    sensor_delay: int = 1
 
     def __post_init__(self):
         if self.axle not in AXLES:
@@ -125,6 +128,12 @@ class RideConfig:
                 raise ValueError(f"params_seed must be a non-negative integer or None, got {self.params_seed!r}")
             set_("params_seed", int(self.params_seed))
         set_("params_spread", _num("params_spread", self.params_spread, 0.0, 0.99, allowed=" (fraction in [0, 0.99])"))
+        for k in ("sensor_noise", "sensor_bias"):  # multipliers of envs.sensing.SENSOR_SPECS
+            set_(k, _num(k, getattr(self, k), 0.0, 100.0, allowed=" (multiple of the datasheet rms, in [0, 100])"))
+        dl = self.sensor_delay
+        if isinstance(dl, bool) or not isinstance(dl, (int, float)) or dl != int(dl) or not 0 <= dl <= 10:
+            raise ValueError(f"sensor_delay must be an integer number of control steps in [0, 10], got {dl!r}")
+        set_("sensor_delay", int(dl))
 
     @property
     def lag_weights(self) -> tuple[float, float]:
