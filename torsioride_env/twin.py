@@ -59,6 +59,17 @@ def _fresh_seed() -> int:
     return int(np.random.SeedSequence().generate_state(1)[0])
 
 
+def _reset_pair(w, seed, options):
+    """Reset the agent's env and its twin with the same seed (a fresh one if the first reset has
+    none: both generators must start from the same state); returns the agent's (obs, info)."""
+    if seed is None and not w._seeded:
+        seed = _fresh_seed()
+    w._seeded = w._seeded or seed is not None
+    obs, info = w.env.reset(seed=seed, options=options)
+    w.twin.reset(seed=seed, options=options)
+    return obs, info
+
+
 class PassiveTwinReward(gym.Wrapper):
     """Single env: reward minus that of a passive twin on the same terrain (module docstring)."""
 
@@ -71,12 +82,7 @@ class PassiveTwinReward(gym.Wrapper):
         self._seeded = False
 
     def reset(self, *, seed=None, options=None):
-        if seed is None and not self._seeded:
-            seed = _fresh_seed()  # both generators must start from the same state
-        self._seeded = self._seeded or seed is not None
-        obs, info = self.env.reset(seed=seed, options=options)
-        self.twin.reset(seed=seed, options=options)
-        return obs, info
+        return _reset_pair(self, seed, options)
 
     def step(self, action):
         obs, r, term, trunc, info = self.env.step(action)
@@ -102,12 +108,7 @@ class PassiveTwinRewardVector(VectorWrapper):
         self._seeded = False
 
     def reset(self, *, seed=None, options=None):
-        if seed is None and not self._seeded:
-            seed = _fresh_seed()
-        self._seeded = self._seeded or seed is not None
-        obs, info = self.env.reset(seed=seed, options=options)
-        self.twin.reset(seed=seed, options=options)
-        return obs, info
+        return _reset_pair(self, seed, options)
 
     def step(self, actions):
         obs, r, term, trunc, info = self.env.step(actions)
