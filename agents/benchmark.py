@@ -56,7 +56,8 @@ def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, desi
 
     from .yardstick_eval import Recorder
 
-    runs = [(n, controller_obs_mode(n, track)) for n in names] + ([("policy", policy.obs_mode)] if policy else [])
+    # the policy first: a policy that does not fit the set-up fails before anything runs
+    runs = ([("policy", policy.obs_mode)] if policy else []) + [(n, controller_obs_mode(n, track)) for n in names]
     out = {"episodes": {}, "described": {}, "seat": {}, "signals": {}, "meta": {}, "schedules": {},
            "controllers": {}}  # controllers: the objects (not JSON)
     venvs: dict = {}
@@ -106,6 +107,9 @@ def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, desi
         for v in venvs.values():
             v.close()
     out["envs"] = [json.loads(k) for k in sorted(venvs)]
+    if policy:  # (reported after the built-in controllers)
+        for k in ("episodes", "described"):
+            out[k]["policy"] = out[k].pop("policy")
     return out
 
 
