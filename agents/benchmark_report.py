@@ -154,7 +154,7 @@ def main(argv=None) -> int:
     p.add_argument("--markdown", action="store_true", help="print the Markdown tables")
     p.add_argument("--versus", default=None, metavar="NAME", help="add the paired change against this controller")
     p.add_argument("--out", default=None, metavar="FILE.md", help="write the Markdown tables to this file")
-    p.add_argument("--figure", default=None, metavar="PNG", help="bars with 95 % intervals")
+    p.add_argument("--figure", default=None, metavar="PNG", help="bars with 95 %% intervals")
     args = p.parse_args(argv)
     try:
         docs = [load(f) for f in args.json]
