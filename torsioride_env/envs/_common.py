@@ -10,6 +10,7 @@ from gymnasium import spaces
 from ..model import SEAT_OUTPUTS
 from . import core as _core
 from ._kernel import resolve_kernel
+from .sensing import core_sensor_rms
 from .core import OBS_CLIP, RideConfig, RideCore
 
 def get_core(cfg: RideConfig, kernel: bool | None = None) -> RideCore:
@@ -65,7 +66,7 @@ class RideFace:
         ``len(obs_names) - len(links)``): the ``sensors`` track's datasheet values times
         ``sensor_noise`` / ``sensor_bias`` (:mod:`torsioride_env.envs.sensing`); zeros on the
         oracle ``state`` track."""
-        noise, bias = self.core.sensor_rms
+        noise, bias = core_sensor_rms(self.core)
         return noise.copy(), bias.copy()
 
     def action_to_ct(self, action) -> np.ndarray:

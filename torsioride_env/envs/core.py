@@ -214,26 +214,6 @@ class RideCore(FusedSteps, RideTask, EndStops):
         self.n_record = self.n_control * self.n_sub + 1
         self.n_crossfade = max(1, min(int(round(TERRAIN_CROSSFADE_S / cfg.dt)), self.n_record // 2))
 
-    def sensor_line(self, rows: int):
-        """A fresh :class:`.sensing.SensorLine` for ``rows`` vehicles: noise, bias and delay of the
-        ``sensors`` track (inactive on the oracle ``state`` track)."""
-        from .sensing import SensorLine
-
-        nm, cfg = self.n_meas, self.cfg
-        if cfg.obs_mode != "sensors":
-            return SensorLine(rows, np.ones(nm), np.zeros(nm), np.zeros(nm), 0, OBS_CLIP)
-        noise, bias = self.sensor_rms
-        return SensorLine(rows, self.obs_scale[:nm], noise, bias, cfg.sensor_delay, OBS_CLIP)
-
-    @property
-    def sensor_rms(self):
-        """(noise rms, bias rms) in SI of the measured entries (zero on the oracle ``state`` track)."""
-        from .sensing import sensor_rms
-
-        if self.cfg.obs_mode != "sensors":
-            return np.zeros(self.n_meas), np.zeros(self.n_meas)
-        return sensor_rms(self.obs_names[:self.n_meas], self.cfg.sensor_noise, self.cfg.sensor_bias)
-
     # a core is immutable once built: copies share it, pickles rebuild it from its configuration
     def __deepcopy__(self, memo):
         return self

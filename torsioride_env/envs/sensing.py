@@ -124,3 +124,24 @@ class SensorLine:
             meas += self.buf[rows, p] * self.noise
             self.pos[rows] = p + 1
         np.clip(meas, -self.clip, self.clip, out=meas)
+
+
+def core_sensor_rms(core) -> tuple[np.ndarray, np.ndarray]:
+    """(noise rms, bias rms) in SI of the measured entries of a :class:`.core.RideCore` (zero on
+    the oracle ``state`` track)."""
+    if core.cfg.obs_mode != "sensors":
+        return np.zeros(core.n_meas), np.zeros(core.n_meas)
+    return sensor_rms(core.obs_names[:core.n_meas], core.cfg.sensor_noise, core.cfg.sensor_bias)
+
+
+def sensor_line(core, rows: int) -> SensorLine:
+    """A fresh :class:`SensorLine` for ``rows`` vehicles of ``core``: noise, bias and delay of the
+    ``sensors`` track (inactive on the oracle ``state`` track)."""
+    from .task import OBS_CLIP
+
+    nm, cfg = core.n_meas, core.cfg
+    if cfg.obs_mode != "sensors":
+        return SensorLine(rows, np.ones(nm), np.zeros(nm), np.zeros(nm), 0, OBS_CLIP)
+    noise, bias = core_sensor_rms(core)
+    return SensorLine(rows, core.obs_scale[:nm], noise, bias, cfg.sensor_delay, OBS_CLIP)
+

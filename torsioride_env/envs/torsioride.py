@@ -8,6 +8,7 @@ import gymnasium as gym
 from ._blas import blas_limited
 from .core import DEFAULT_CT_RANGE, RideConfig
 from ._common import RideFace, get_core, info_arrays, info_row, make_spaces, post_info_row
+from .sensing import sensor_line
 
 
 def check_spec_steps(spec, cfg: RideConfig, max_episode_steps=None):
@@ -189,7 +190,7 @@ class TorsioRideEnv(RideFace, gym.Env):
         self._last = None  # outputs of the last step (vehicle_state)
         self._a2 = np.zeros((2, self.core.nl), dtype=np.float32)  # the action of the vehicle and its dummy row
         self._renderer = None  # render.RideRenderer (rgb_array mode), made at the first reset
-        self._sensors = self.core.sensor_line(1)  # noise, bias, delay of the "sensors" track (envs.sensing)
+        self._sensors = sensor_line(self.core, 1)  # noise, bias, delay of the "sensors" track (envs.sensing)
 
     # ------------------------------------------------------------------ public helpers
     def passive_action(self) -> np.ndarray:

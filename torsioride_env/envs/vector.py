@@ -10,6 +10,7 @@ from gymnasium.vector.utils import batch_space
 from ._blas import blas_limited
 from .core import RideConfig
 from ._common import RideFace, get_core, info_arrays, make_spaces, post_info, with_masks
+from .sensing import sensor_line
 from .torsioride import check_action, check_spec_steps
 
 
@@ -62,7 +63,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         self._all_rows = np.arange(self.num_envs)
         self._started = False
         self._out_last = np.zeros((self._st.x.shape[0], self.core.O.shape[1]))
-        self._sensors = self.core.sensor_line(self.num_envs)  # noise, bias, delay of the "sensors" track
+        self._sensors = sensor_line(self.core, self.num_envs)  # noise, bias, delay of the "sensors" track
         self._obs_last = None  # the last observation returned (kept for rows a masked reset leaves alone)
 
     def passive_action(self) -> np.ndarray:
