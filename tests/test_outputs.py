@@ -35,10 +35,13 @@ def test_csv_one_row_per_controller_and_terrain(evaluated):
     for col in ["A8", "a_v", "axle", "load", "obs_mode", "seed"] + [f"rms_{k}_{a}" for k in "wu" for a in AXES]:
         assert col in df.columns, col
     assert (df["axle"] == "rear").all() and set(df["seed"]) == {10000, 10001}
-    assert set(df.loc[df.controller == "skyhook", "obs_mode"]) == {"state"}
+    # each row names the track its controller ran on (skyhook: the evaluation track, sensors by default)
+    assert set(df.loc[df.controller == "skyhook", "obs_mode"]) == {"sensors"}
+    for name, r in doc.items():
+        assert set(df.loc[df.controller == name, "obs_mode"]) == {r["obs_mode"]}
     for name, r in doc.items():  # the JSON summary is the rms over the CSV's terrains
         rows = df[df.controller == name].sort_values("seed")
-        np.testing.assert_allclose(rows["A8"], r["A8_per_episode"], rtol=1e-12)
+        np.testing.assert_allclose(rows["A8"], r["per_terrain"], rtol=1e-12)
         np.testing.assert_allclose(np.sqrt(np.mean(rows["rms_w_z"] ** 2)), r["weighted"]["z"], rtol=1e-12)
         # a_v is the vector sum of the weighted rms (1.4 x, 1.4 y, z), per terrain
         av = np.sqrt((1.4 * rows["rms_w_x"]) ** 2 + (1.4 * rows["rms_w_y"]) ** 2 + rows["rms_w_z"] ** 2)
