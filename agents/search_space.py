@@ -144,6 +144,12 @@ def apply(hyperparams: dict, values: dict) -> dict:
     their kwargs entry, which keeps its form: string stays string, mapping stays mapping)."""
     hp = dict(hyperparams)
     for name, v in values.items():
+        if name == "action_param":  # a choice of action wrapper: affine, log_ratio or residual:<law>
+            hp.pop("env_wrapper", None)
+            wrappers = _action_wrapper_entry(v)
+            if wrappers:
+                hp["env_wrapper"] = wrappers
+            continue
         if "." not in name:
             hp[name] = v
             continue
@@ -154,3 +160,16 @@ def apply(hyperparams: dict, values: dict) -> dict:
         else:
             hp[top] = _kwargs_string({**parse_kwargs_string(raw), sub: v})
     return hp
+
+
+def _action_wrapper_entry(action_param: str) -> list:
+    """The ``env_wrapper`` entry (rl-zoo3 format) of a sampled ``action_param``: ``affine`` (no
+    wrapper), ``log_ratio`` or ``residual:<controller>`` (agents.recipes.action_of_wrappers inverts it)."""
+    if action_param in (None, "", "affine"):
+        return []
+    if action_param == "log_ratio":
+        return ["torsioride_env.wrappers.LogRatioAction"]
+    if str(action_param).startswith("residual:"):
+        return [{"torsioride_env.wrappers.ResidualAction": {"base": action_param.split(":", 1)[1]}}]
+    raise ValueError(f"action_param must be affine, log_ratio or residual:<controller>, got {action_param!r}")
+

@@ -26,22 +26,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents.recipes import action_of_wrappers
+
 ROOT = Path(__file__).resolve().parents[1]
 BASE = """TorsioRide-v0:
   n_timesteps: 256
   policy: MlpPolicy
   n_envs: 4
-  normalize: "{'norm_obs': True, 'norm_reward': False}"
-  env_kwargs: "{'obs_mode': 'sensors', 'episode_s': 1.0}"
+  normalize: {norm_obs: true, norm_reward: false}
+  env_kwargs: {obs_mode: sensors, episode_s: 1.0}
   n_steps: 32
   batch_size: 64
   n_epochs: 2
   learning_rate: 0.001
   gamma: 0.9
   policy_kwargs: "dict(net_arch=[16, 16])"
+train.py:
   eval_freq: 64
   n_eval_episodes: 2
-  action_param: affine
 """
 SEARCH = """action_param: {type: categorical, choices: [affine, log_ratio]}
 learning_rate: {type: float, low: 1.0e-4, high: 1.0e-2, log: true}
@@ -118,7 +120,7 @@ def check_study(storage_spec, name, seed, tmp):
     for t in trials:
         ua = t.user_attrs
         assert ua["seeds"] == {"run": seed, "sampler": trial_seed(seed, t.number)}
-        assert ua["git"] and ua["algo"] == "ppo" and ua["hyperparams"]["action_param"] == t.params["action_param"]
+        assert ua["git"] and ua["algo"] == "ppo" and action_of_wrappers(ua["hyperparams"].get("env_wrapper"))[0] == t.params["action_param"]
         run = Path(ua["run_dir"])
         log = np.genfromtxt(run / "eval_log.csv", delimiter=",", names=True)
         log = np.atleast_1d(log)

@@ -106,8 +106,10 @@ def test_residual_wrapper_base_forms():
     assert (f.base.calls, f.base.resets) == (1, 1)
     with pytest.raises(ValueError, match="span"):
         w.ResidualAction(gym.make("TorsioRide-Front-v0"), base=f.base, span=0.0)
-    with pytest.raises(ValueError, match="state"):  # the classic laws need the full state
-        w.ResidualAction(gym.make("TorsioRide-Front-v0"), base="add")
+    with pytest.raises(ValueError, match="state"):  # the oracle law needs the full state
+        w.ResidualAction(gym.make("TorsioRide-Front-v0"), base="clipped_lqr")
+    # the other classic laws run on the sensors track through the Kalman filter (agents.observer)
+    assert w.ResidualAction(gym.make("TorsioRide-Front-v0"), base="add").base_spec == "add"
     with pytest.raises(gym.error.ResetNeeded):
         w.ResidualAction(gym.make("TorsioRide-Front-v0"), base=f.base).action(np.zeros(2))
 
