@@ -136,6 +136,16 @@ class Controller:
     def describe(self) -> dict:
         return {"name": self.name}
 
+    def applied(self, action) -> None:
+        """The environment action actually sent after this controller's last command, when a
+        wrapper changed it (a residual policy): a controller whose state source predicts with the
+        commanded damping (the Kalman filter of the ``sensors`` track) replaces its last command
+        with this one, so that its estimate follows the vehicle that is really driven.  ``action``
+        has the shape of the controller's last output."""
+        src = getattr(self, "src", None)
+        if src is not None:
+            src.replace_last(np.asarray(self.to_ct(action), float))
+
 
 class ConstantController(Controller):
     """Always the same action (e.g. the passive one)."""
@@ -233,7 +243,7 @@ class SemiActiveLaw(Controller):
         self.track = self.src.track
         self.rows = _link_rows(self.model)
         self.lo, self.hi = ct_bounds(env)
-        self.to_action = u.ct_to_action
+        self.to_action, self.to_ct = u.ct_to_action, u.action_to_ct
         self.dt = float(u.config.control_period)
         self.alpha = 2 * np.pi * crossover_frequency(self.model)
         self.c_sky = self.hi.copy()
@@ -363,7 +373,7 @@ class ClippedLQR(Controller):
         self.Jt = m.Jt[bars]  # (nb, n): bar rates from qd
         self.ct_nom = m.ct_bar[bars]
         self.lo, self.hi = ct_bounds(env)
-        self.to_action = u.ct_to_action
+        self.to_action, self.to_ct = u.ct_to_action, u.action_to_ct
 
     def describe(self):
         return {"name": self.name, "obs_mode": self.obs_mode, "rho": self.rho}

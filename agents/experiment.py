@@ -324,7 +324,11 @@ class ExperimentManager:
         try:
             self.steps0 = self.model.num_timesteps
             self.write_config()
-            print(f"training {self.config['algo'].upper()} for {self.learn_steps} steps into {self.out}", flush=True)
+            print(self.describe_training(), flush=True)
+            starts = self.config["hyperparams"].get("learning_starts")
+            if starts is not None and self.learn_steps < int(starts):
+                print(f"warning: {self.learn_steps} steps are below learning_starts = {int(starts)}: the agent takes no "
+                      f"gradient step and stays at its initial policy", file=sys.stderr, flush=True)
             self.model.learn(total_timesteps=self.learn_steps, callback=self.callbacks, tb_log_name=self.config["algo"],
                              progress_bar=self.opts.progress_bar, reset_num_timesteps=not self.opts.resume)
             self.saving = True
@@ -334,6 +338,18 @@ class ExperimentManager:
             for s, h in handlers.items():
                 signal.signal(s, h)
         return self.signal_flag["signal"]
+
+    def describe_training(self) -> str:
+        """One line: algorithm, budget, task, track, action (base law) and recipe file."""
+        c = self.config
+        kw = c["env_kwargs"]
+        track = kw.get("obs_mode", "sensors")
+        ap = c.get("action_param") or "affine"
+        act = (f"residual over {ap.split(':', 1)[1]} (span {c.get('residual_span') or 0.5})" if ap.startswith("residual:")
+               else {"log_ratio": "log damping ratio, from scratch", "affine": "damping, from scratch"}.get(ap, ap))
+        return (f"training {c['algo'].upper()} for {self.learn_steps} steps ({c['n_envs']} vehicles) into {self.out}: "
+                f"axle {c['axle']}, {c['load']}, track {track}{' (oracle)' if track == 'state' else ''}, "
+                f"action {act}, recipe {c.get('hyperparams_file') or 'default'}")
 
     def write_progress(self, complete: bool) -> None:
         p = self.progress

@@ -243,6 +243,10 @@ class SemiActiveMPC(Controller):
         self.vehicles = []
         self.src.reset()
 
+    def to_ct(self, action) -> np.ndarray:
+        """Commanded damping (N m s/rad) of environment actions (the env's affine map)."""
+        return self.lo + (np.clip(np.asarray(action, float), -1.0, 1.0) + 1.0) * 0.5 * (self.hi - self.lo)
+
     def time_per_step(self) -> float | None:
         return self.step_seconds / self.steps if self.steps else None
 

@@ -82,6 +82,9 @@ class OracleState:
     def commanded(self, ct):
         pass
 
+    def replace_last(self, ct):
+        pass
+
 
 def _van_loan(A, G, Qc, T):
     """(Phi, Qd) of x' = A x + G eta, E[eta eta^T] = Qc delta(t), over T, for a stable A:
@@ -277,6 +280,13 @@ class KalmanState:
         ct = np.asarray(ct, float).reshape(-1, self.nl)
         c_mean = ct + (self.c_app - ct) * self.lag_mean
         self.hist.append(np.repeat(c_mean, 2, axis=1))
+
+    def replace_last(self, ct):
+        """The damping actually commanded in place of the last :meth:`commanded` one (a wrapper
+        changed the controller's command, e.g. a residual policy)."""
+        if self.hist:
+            self.hist.pop()
+        self.commanded(ct)
 
 
 def _zoh_b(A, B, T):

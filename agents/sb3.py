@@ -285,7 +285,10 @@ class ActionMap:
 
     def __call__(self, u, raw_obs):
         base = None if self.base is None else self.base(raw_obs)
-        return agent_to_env_action(u, self.action_param, self.ct_range, base, self.residual_span)
+        a = agent_to_env_action(u, self.action_param, self.ct_range, base, self.residual_span)
+        if self.base is not None:
+            self.base.applied(a)  # the base law's estimator predicts with the damping really sent
+        return a
 
 
 # ----------------------------------------------------------------------------- environments

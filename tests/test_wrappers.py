@@ -103,7 +103,9 @@ def test_residual_wrapper_base_forms():
     assert type(f.base).__name__ == "CountingLaw" and f.base_spec == "tests.test_wrappers:passive_factory"
     f.reset(seed=0)
     f.step(np.zeros(2, np.float32))
-    assert (f.base.calls, f.base.resets) == (1, 1)
+    assert (f.base.calls, f.base.resets) == (2, 1)  # once per observation (reset's, the step's), one reset
+    f.action(np.zeros(2, np.float32))
+    assert f.base.calls == 2  # action() reuses the observation's base action
     with pytest.raises(ValueError, match="span"):
         w.ResidualAction(gym.make("TorsioRide-Front-v0"), base=f.base, span=0.0)
     with pytest.raises(ValueError, match="state"):  # the oracle law needs the full state
@@ -174,3 +176,43 @@ def test_make_vec_env_helper_pins_blas_and_reports_episodes():
     assert seen and all(all(n == 1 for n in c if n is not None) for c in seen)
     with pytest.raises(ValueError, match="n_envs"):
         make_vec_env("TorsioRide-v0", 0)
+
+
+def _estimate_error(tell: bool) -> float:
+    """rms error of the Kalman estimate of the chassis/axle velocities of ``lqg`` under a residual
+    that moves its damping (u = -1 all along: lqg's damping divided by 10 ** 0.5), against the true state of a twin on the oracle
+    track (same terrain, same actions: the same vehicle)."""
+    from agents.observer import OracleState
+
+    kw = {"preroll_s": 0.5, "episode_s": 3.0}
+    res = w.ResidualAction(gym.make("TorsioRide-Both-v0", **kw), base="lqg", span=0.5)
+    twin = gym.make("TorsioRide-Both-v0", obs_mode="state", **kw)
+    law, oracle = res.base, OracleState(twin)
+    n = law.model.n
+    seen = []
+    inner = law.law
+    law.law = lambda x: (seen.append(np.array(x[..., :2 * n])), inner(x))[1]
+    if not tell:
+        law.applied = lambda a: None  # the filter keeps predicting with lqg's own command
+    obs, _ = res.reset(seed=3)
+    tobs, _ = twin.reset(seed=3)
+    err, u = [], np.full(4, -1.0, np.float32)
+    for _ in range(150):
+        a = res.action(u)
+        obs, r, *_ = res.env.step(a)
+        res._observe(obs)
+        truth = oracle(tobs)
+        tobs, tr, *_ = twin.step(a)
+        assert r == pytest.approx(tr, rel=1e-9)  # the same vehicle on both tracks
+        err.append((seen[-1] - truth)[n:])
+    return float(np.sqrt(np.mean(np.square(err[20:]))))
+
+
+def test_residual_tells_an_estimator_fed_law_the_damping_applied():
+    """A residual over ``lqg`` (sensors track) tells the law the damping it really sent
+    (``law.applied``): the Kalman filter then predicts with it, and its velocity estimate stays
+    closer to the true state than when it predicts with the law's own (overridden) command
+    (measured: rms 0.0249 told, 0.0390 not told; 0.0249 with u = 0)."""
+    told, untold = _estimate_error(True), _estimate_error(False)
+    print(f"velocity estimate rms error: told {told:.4g}, not told {untold:.4g}")
+    assert told < 0.8 * untold

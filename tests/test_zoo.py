@@ -23,14 +23,6 @@ def _algo(path: Path) -> str:
     return path.stem.split("_")[0]
 
 
-def eval_env_kwargs(path: Path) -> list[str]:
-    """``--eval-env-kwargs`` repeating the file's env_kwargs: rl-zoo3 2.9.2 builds its evaluation
-    env with the command line's kwargs only (ExperimentManager sets eval_env_kwargs before it reads
-    the file), so a state-track recipe needs them there (docs/agents.md)."""
-    kw = yaml.safe_load(path.read_text())["TorsioRide-v0"].get("env_kwargs") or {}
-    return ["--eval-env-kwargs", *[f"{k}:{v!r}" for k, v in kw.items()]] if kw else []
-
-
 def _zoo_params(algo: str) -> list[str]:
     """Command-line overrides (-params) that shorten a run: fewer vehicles, learning after 100 steps."""
     if algo == "ppo":
@@ -80,26 +72,29 @@ def test_zoo_and_train_py_read_the_same_action():
 RUNNER = textwrap.dedent("""
     import sys, time
     from rl_zoo3.train import train
-    for algo, conf, params, ev in CASES:
-        t0 = time.time()
-        sys.argv = ["rl_zoo3.train", "--algo", algo, "--env", "TorsioRide-v0", "--gym-packages", "torsioride_env",
-                    "-conf", conf, "-n", "400", "-f", LOG, "--eval-freq", "100000", "--eval-episodes", "1",
-                    "--num-threads", "1", "--log-interval", "-1", "--seed", "0", *ev, "-params", *params]
-        train()
-        print(f"ZOO-OK {conf} {time.time() - t0:.1f} s", flush=True)
+    for algo, conf, params in CASES:
+        for extra in ([], ["-params", *params]):
+            t0 = time.time()
+            # the issue's command as written (`-n 2000`; logs/ in the working directory), then a short
+            # run whose settings let the algorithm take gradient steps within a few hundred steps
+            sys.argv = ["rl_zoo3.train", "--algo", algo, "--env", "TorsioRide-v0", "--gym-packages", "torsioride_env",
+                        "-conf", conf, "-n", "2000" if not extra else "400", *extra]
+            train()
+            print(f"ZOO-OK {conf} {'as written' if not extra else 'short'} {time.time() - t0:.1f} s", flush=True)
 """)
 
 
 def test_rl_zoo3_trains_every_shipped_file(tmp_path):
     """``python -m rl_zoo3.train --algo ALGO --env TorsioRide-v0 --gym-packages torsioride_env -conf
-    FILE`` trains from every shipped file: rl-zoo3's own train() on each (one subprocess, so that
-    the imports are paid once), a few hundred steps with shortened settings; the zoo's evaluation
-    env is built (its kwargs: eval_env_kwargs) but not stepped (a 30 s episode per evaluation
-    would dominate the test's time); each run saves its model and records the action wrapper
-    it used."""
+    FILE -n 2000`` exits 0 for every shipped file, as written: no --eval-env-kwargs, since every
+    shipped recipe is on TorsioRide-v0's default track (sensors), the one rl-zoo3 2.9.2 gives
+    its evaluation env.  rl-zoo3's own train() runs in one subprocess (the imports are paid
+    once), each file twice: the command as written, and a run of 400 steps with shortened
+    settings in which the algorithm takes gradient steps (2000 steps are below the recipes'
+    learning_starts); each run saves its model and records the action wrapper it used."""
     pytest.importorskip("rl_zoo3")
-    cases = [(_algo(f), str(f), _zoo_params(_algo(f)), eval_env_kwargs(f)) for f in FILES]
-    code = f"CASES = {cases!r}\nLOG = {str(tmp_path / 'logs')!r}\n" + RUNNER
+    cases = [(_algo(f), str(f), _zoo_params(_algo(f))) for f in FILES]
+    code = f"CASES = {cases!r}\n" + RUNNER
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     t0 = time.time()
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
@@ -107,7 +102,7 @@ def test_rl_zoo3_trains_every_shipped_file(tmp_path):
     wall = time.time() - t0
     ok = [ln for ln in proc.stdout.splitlines() if ln.startswith("ZOO-OK")]
     assert proc.returncode == 0, (proc.stderr[-3000:], ok)
-    assert len(ok) == len(FILES), ok
+    assert len(ok) == 2 * len(FILES), ok
     for algo, conf, *_ in cases:
         runs = sorted((tmp_path / "logs" / algo).glob("TorsioRide-v0_*"))
         assert runs, conf
@@ -115,6 +110,21 @@ def test_rl_zoo3_trains_every_shipped_file(tmp_path):
         assert all("env_wrapper" in s and "torsioride_env.wrappers." in s for s in saved), conf
         assert all((r / "TorsioRide-v0.zip").is_file() for r in runs), conf
     print(f"rl-zoo3 on {len(FILES)} files: {wall:.0f} s;", "; ".join(ok))
+
+
+def test_shipped_recipes_are_on_the_default_track():
+    """rl-zoo3 builds its evaluation env without the file's env_kwargs (above): a shipped recipe
+    must run on TorsioRide-v0's default observation (sensors); the oracle-state recipes live in
+    oracle/ (docs/agents.md)."""
+    import gymnasium as gym
+
+    default = gym.spec("TorsioRide-v0").kwargs.get("obs_mode", "sensors")
+    for f in FILES:
+        kw = yaml.safe_load(f.read_text())["TorsioRide-v0"].get("env_kwargs") or {}
+        assert kw.get("obs_mode", default) == default == "sensors", f
+    oracle = sorted((HYPERPARAMS_DIR / "oracle").glob("*.yml"))
+    assert oracle and all(yaml.safe_load(f.read_text())["TorsioRide-v0"]["env_kwargs"]["obs_mode"] == "state"
+                          for f in oracle)
 
 
 def test_old_and_misplaced_keys_refused_in_files(tmp_path):
@@ -125,7 +135,7 @@ def test_old_and_misplaced_keys_refused_in_files(tmp_path):
 
     from agents.sb3 import PRETRAINED_DIR, AgentError
 
-    base = (HYPERPARAMS_DIR / "sac_clipped_start.yml").read_text()
+    base = (HYPERPARAMS_DIR / "oracle" / "sac_clipped_start.yml").read_text()
     for extra, msg in (("  action_param: log_ratio\n", "env_wrapper"), ("  actor_delay: 5\n", "ActorStepSize"),
                        ("  eval_freq: 5\n", "'train.py' section"), ("  env_kwargs: \"{'a': 1}\"\n", "mapping")):
         text = base.replace("TorsioRide-v0: &recipe\n", "TorsioRide-v0: &recipe\n" + extra)
@@ -138,6 +148,6 @@ def test_old_and_misplaced_keys_refused_in_files(tmp_path):
     cfg = json.loads((PRETRAINED_DIR / "both_loaded" / "config.json").read_text())
     assert "actor_delay" in cfg["hyperparams"]  # an old record
     _, run = split_hyperparams(cfg["hyperparams"], "sac")
-    new = split_hyperparams(load_hyperparams("sac", HYPERPARAMS_DIR / "sac_clipped_start.yml"), "sac")[1]
+    new = split_hyperparams(load_hyperparams("sac", HYPERPARAMS_DIR / "oracle" / "sac_clipped_start.yml"), "sac")[1]
     assert (run["action_param"], run["residual_span"], run["callback"]) == \
         (new["action_param"], new["residual_span"], new["callback"])

@@ -14,7 +14,10 @@ observation are unchanged.  Wrapped and unwrapped runs are the same physics.
 * :class:`ResidualAction` / :class:`VectorResidualAction` (residual policy learning): ``u``
   scales, in log space, the damping a *base law* commands at the same instant:
   ``r = clip(r_base hi ** (span u), lo, hi)``, ``r_base`` the ratio of the base law's action on
-  the current observation.  u = 0 is the base law itself; ``span`` (default
+  the current observation (computed once per observation, when it arrives: ``base_action``;
+  ``action()`` may be called any number of times; the wrapper then tells the law the action really sent,
+  ``law.applied(action)`` if it has one, so that an estimator-fed law predicts with the damping
+  actually applied).  u = 0 is the base law itself; ``span`` (default
   :data:`RESIDUAL_SPAN` = 0.5) sets the authority: u = +-1 multiplies or divides the base
   damping by ``hi ** span`` (10 ** 0.5 ~ 3.16 with the default range).
 
@@ -35,7 +38,9 @@ The base law of a residual
     imported and called with the unwrapped environment, ``factory(env) -> law``.
 
   A string keeps a wrapper specification plain data (YAML ``env_wrapper`` entries of rl-zoo3,
-  run folders' config.json).  The classic laws need ``obs_mode="state"``.
+  run folders' config.json).  ``clipped_lqr`` needs ``obs_mode="state"`` and ``lqg`` the
+  ``sensors`` track (the same law fed by the Kalman filter); skyhook, ADD, mixed and ``mpc`` run on
+  either (the Kalman filter's estimate on ``sensors``).
 
 In the vector env the base law gets the whole batch, and a reset of any vehicle resets the law
 (all vehicles end their episodes together in TorsioRide, equal lengths; with unequal lengths a
@@ -128,6 +133,15 @@ def resolve_base(base, env):
     return factory(getattr(env, "unwrapped", env))
 
 
+def _tell_law(law, action) -> None:
+    """Tell a base law the action actually sent (``law.applied``, optional): a law whose state
+    estimate predicts with its own command (the Kalman filter of the sensors track) follows the
+    damping the residual really applied."""
+    applied = getattr(law, "applied", None)
+    if callable(applied):
+        applied(action)
+
+
 def _reset_law(law) -> None:
     reset = getattr(law, "reset", None)
     if callable(reset):
@@ -159,24 +173,29 @@ class ResidualAction(gym.ActionWrapper):
         self.span = _check_span(span)
         self.base_spec = base if isinstance(base, str) else getattr(base, "name", repr(base))
         self.base = resolve_base(base, env)
-        self._obs = None
+        self.base_action = None  # the law's action on the latest observation (computed once per observation)
+
+    @blas_limited
+    def _observe(self, obs):
+        self.base_action = np.asarray(self.base(obs), np.float32)
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
         _reset_law(self.base)
-        self._obs = obs
+        self._observe(obs)
         return obs, info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = super().step(action)
-        self._obs = obs
+        self._observe(obs)
         return obs, reward, terminated, truncated, info
 
-    @blas_limited
     def action(self, action):
-        if self._obs is None:
+        if self.base_action is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        return residual_action(action, self.base(self._obs), self.ct_range, self.span)
+        a = residual_action(action, self.base_action, self.ct_range, self.span)
+        _tell_law(self.base, a)  # idempotent: the law's last command is replaced, not appended
+        return a
 
 
 # ---------------------------------------------------------------- native vector environment
@@ -201,13 +220,13 @@ class VectorResidualAction(VectorActionWrapper):
         self.span = _check_span(span)
         self.base_spec = base if isinstance(base, str) else getattr(base, "name", repr(base))
         self.base = resolve_base(base, env)
-        self._obs = None
+        self.base_action = None  # the law's actions on the latest observations (N, n_links)
         self._ended = np.zeros(env.num_envs, dtype=bool)
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
         _reset_law(self.base)
-        self._obs = obs
+        self.base_action = np.asarray(self.base(obs), np.float32)
         self._ended[:] = False
         return obs, info
 
@@ -216,13 +235,15 @@ class VectorResidualAction(VectorActionWrapper):
         if self._ended.any():  # next-step autoreset: those vehicles started new episodes in this step
             _reset_law(self.base)
         self._ended = np.asarray(terminated, bool) | np.asarray(truncated, bool)
-        self._obs = obs
+        self.base_action = np.asarray(self.base(obs), np.float32)
         return obs, reward, terminated, truncated, info
 
     def actions(self, actions):
-        if self._obs is None:
+        if self.base_action is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        return residual_action(actions, self.base(self._obs), self.ct_range, self.span)
+        a = residual_action(actions, self.base_action, self.ct_range, self.span)
+        _tell_law(self.base, a)
+        return a
 
 
 LogRatioAction.vector_wrapper = VectorLogRatioAction

@@ -13,7 +13,7 @@ TorsioRide-v0: &recipe
   policy: 'MlpPolicy'
   n_envs: 8
   normalize: {norm_obs: true, norm_reward: false}
-  env_kwargs: {obs_mode: state}
+  env_kwargs: {obs_mode: sensors}
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256
@@ -26,8 +26,8 @@ TorsioRide-v0: &recipe
   use_sde: False
   policy_kwargs: "dict(net_arch=[256, 256], log_std_init=-2)"
   frame_stack: 1  # >1: stack the last k (normalised) observations (VecFrameStack)
-  # residual policy learning over mixed skyhook-ADD (the best classic law with one axle
-  # suspended): agent output 0 = SH-ADD itself, +-1 = x/ 10**0.5 its damping (torsioride_env.wrappers.ResidualAction)
+  # residual policy learning over mixed skyhook-ADD (on the sensors track it reads the Kalman
+  # filter's estimate): agent output 0 = SH-ADD itself, +-1 = x/ 10**0.5 its damping (torsioride_env.wrappers.ResidualAction)
   env_wrapper:  # residual over a classic law: agent output 0 = the law itself (torsioride_env.wrappers)
     - torsioride_env.wrappers.ResidualAction: {base: mixed}
 # the same recipe under the benchmark's task ids (rl-zoo3: --env TorsioRide-Front-v0 ...)

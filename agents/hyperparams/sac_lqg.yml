@@ -1,6 +1,6 @@
 # rl-zoo3 format (agents/recipes.py), top-level key = environment id.  Read unchanged by
-#   python train.py --algo sac --hyperparams agents/hyperparams/sac_clipped.yml
-#   python -m rl_zoo3.train --algo sac --env TorsioRide-v0 --gym-packages torsioride_env -conf agents/hyperparams/sac_clipped.yml
+#   python train.py --algo sac --hyperparams agents/hyperparams/sac_lqg.yml
+#   python -m rl_zoo3.train --algo sac --env TorsioRide-v0 --gym-packages torsioride_env -conf agents/hyperparams/sac_lqg.yml
 # Keys besides SB3's constructor arguments (rl-zoo3's): n_timesteps (default budget), n_envs
 # (vehicles stepped together; train.py: in the native vector env), frame_stack, normalize
 # (VecNormalize kwargs), env_kwargs (TorsioRide-v0 kwargs), env_wrapper (the action wrapper,
@@ -13,7 +13,7 @@ TorsioRide-v0: &recipe
   policy: 'MlpPolicy'
   n_envs: 8
   normalize: {norm_obs: true, norm_reward: false}
-  env_kwargs: {obs_mode: state}
+  env_kwargs: {obs_mode: sensors}
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256
@@ -26,10 +26,10 @@ TorsioRide-v0: &recipe
   use_sde: False
   policy_kwargs: "dict(net_arch=[256, 256], log_std_init=-2)"
   frame_stack: 1  # >1: stack the last k (normalised) observations (VecFrameStack)
-  # residual policy learning over the clipped-optimal LQR law (the best classic law with both
-  # axles suspended): agent output 0 = the law itself, +-1 = x/ 10**0.5 its damping (torsioride_env.wrappers.ResidualAction)
+  # residual policy learning over lqg (the clipped-optimal LQR law on the Kalman filter's estimate,
+  # the best classic law of the sensors track): agent output 0 = the law itself, +-1 = x/ 10**0.5 its damping (torsioride_env.wrappers.ResidualAction)
   env_wrapper:  # residual over a classic law: agent output 0 = the law itself (torsioride_env.wrappers)
-    - torsioride_env.wrappers.ResidualAction: {base: clipped_lqr}
+    - torsioride_env.wrappers.ResidualAction: {base: lqg}
 # the same recipe under the benchmark's task ids (rl-zoo3: --env TorsioRide-Front-v0 ...)
 TorsioRide-Both-v0: *recipe
 TorsioRide-Front-v0: *recipe

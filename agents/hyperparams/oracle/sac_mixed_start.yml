@@ -1,3 +1,10 @@
+# ORACLE-TRACK recipe (obs_mode: state) of the earlier shipped agents (agents/pretrained/*_oracle,
+# docs/agents.md).  train.py reads it as it is:
+#   python train.py --axle front --hyperparams agents/hyperparams/oracle/sac_mixed_start.yml --seed 1 --timesteps 120000
+# rl-zoo3 2.9.2 builds its evaluation env with the command line's env kwargs only (rl_zoo3/
+# exp_manager.py: eval_env_kwargs is bound before the file's env_kwargs are read), so there it
+# needs them again:  --eval-env-kwargs obs_mode:"'state'"  (the files of agents/hyperparams/
+# are on the default sensors track and need nothing).
 # rl-zoo3 format (see sac.yml for the keys).  Residual SAC over the
 # mixed skyhook-ADD law (the best classic law with one axle suspended), started *at* the law and moved slowly (docs/agents.md, "Pretrained agents"):
 #   InitActorOutput zero_mean  the actor's mean layer starts at 0, i.e. the deterministic policy is the law itself;
