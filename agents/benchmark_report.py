@@ -1,7 +1,7 @@
 """The README benchmark table and figure from ``evaluate.py --json`` files (one per axle set-up and track).
 
     python -m agents.benchmark_report out_both.json out_front.json out_rear.json --markdown \\
-        [--versus clipped_lqr] [--out table.md] [--figure docs/figures/benchmark.png]
+        [--versus clipped_lqr] [--agents agg_both.json ...] [--out table.md] [--figure docs/figures/benchmark.png]
 
 For every file (a set-up: axle, load, speed, terrains) and every controller in it: A(8) (m/s^2,
 rms over the terrains) with its 95 % bootstrap interval, the change against passive (%) with the
@@ -12,7 +12,14 @@ was evaluated).  The verdict is "beats" only where the paired interval excludes 
 A(8), :func:`agents.stats.paired_change` with ``agg="rms"``, seeded).  The track of a row is the
 observation its controller ran on: ``sensors`` or ``state`` (oracle).
 
-The figure: one panel per file, a bar per controller (change against passive, %) with its paired
+``--agents FILE`` (repeatable): ``evaluate.py --runs ... --aggregate --json`` files (several
+training seeds per group); each group becomes a row of the table whose set-up and terrains it
+shares (axle, load, track of its runs, terrain seeds), named ``NAME (R seeds)``: A(8) is the mean
+over the runs of each run's rms over the terrains, and every interval is a two-level bootstrap
+(terrains drawn once per resample for all rows: paired; runs drawn within the group), so it
+covers the spread over training seeds as well as over terrains.
+
+The figure: one panel per file (three per row), a bar per controller (change against passive, %) with its paired
 95 % interval as error bar; bars whose interval excludes 0 are filled, ties hatched.
 """
 
@@ -41,6 +48,16 @@ def load(path) -> dict:
     for n, r in ctrl.items():
         if "per_terrain" not in r or "change_vs_passive" not in r:
             raise ValueError(f"{path}: controller {n!r} has no per_terrain / change_vs_passive: re-run evaluate.py")
+    return d
+
+
+def _load_agg(path) -> dict:
+    try:
+        d = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"cannot read {path}: {e}") from None
+    if not isinstance(d, dict) or not isinstance(d.get("groups"), dict) or "config" not in d:
+        raise ValueError(f"{path}: not an evaluate.py --runs ... --aggregate --json file (no groups / config)")
     return d
 
 
@@ -85,6 +102,68 @@ def rows(d: dict, versus: str | None = None) -> list[dict]:
     return out
 
 
+def _track_of_group(agg: dict) -> str:
+    kw = (agg.get("config") or {}).get("env_kwargs") or {}
+    return kw.get("obs_mode", "sensors")
+
+
+def _setup_key(d: dict) -> tuple:
+    c = d.get("config", {})
+    kw = c.get("env_kwargs") or {}
+    seeds = c.get("terrain_seeds") or c.get("seeds") or []
+    return (c.get("axle") or kw.get("axle"), c.get("load") or kw.get("load", "unloaded"), tuple(int(s) for s in seeds))
+
+
+def agent_rows(agg: dict, d: dict, versus: str | None = None, seed: int = STATS_SEED,
+               n_resamples: int = stats.N_RESAMPLES) -> list[dict]:
+    """Rows (as :func:`rows`) of the ``--runs ... --aggregate`` groups of ``agg`` on the set-up of
+    ``d``: A(8) the mean over runs of each run's rms over the terrains; two-level bootstrap (module
+    docstring) for its interval, the change against passive, the gap closed and ``versus``."""
+    ctrl = d["controllers"]
+    ref = {k: np.asarray(ctrl[k]["per_terrain"], float) for k in ("passive", "bound", versus) if k and k in ctrl}
+    rng = np.random.default_rng(seed)
+    out = []
+    for name, g in agg["groups"].items():
+        if name in ctrl or name == "passive" or len(g.get("runs", [])) < 1 or g["runs"] == [name]:
+            continue  # the built-ins of the aggregate run: the file's own rows
+        pt = np.asarray(g["per_terrain"], float)  # (runs, terrains)
+        R, T = pt.shape
+        if T != len(ref["passive"]):
+            raise ValueError(f"--agents group {name!r}: {T} terrains, the file has {len(ref['passive'])}")
+        t = rng.integers(T, size=(n_resamples, T))
+        r = rng.integers(R, size=(n_resamples, R))
+        drawn = np.take_along_axis(pt[r], t[:, None, :], axis=2)  # (B, R, T)
+        boot = np.sqrt(np.mean(drawn ** 2, axis=2)).mean(axis=1)
+        rb = {k: np.sqrt(np.mean(v[t] ** 2, axis=1)) for k, v in ref.items()}
+        point = float(np.mean(np.sqrt(np.mean(pt ** 2, axis=1))))
+        rp = {k: float(np.sqrt(np.mean(v ** 2))) for k, v in ref.items()}
+        q = [(1 - stats.LEVEL) / 2 * 100, (1 + stats.LEVEL) / 2 * 100]
+        ci = lambda x: [float(v) for v in np.percentile(x, q)]  # noqa: E731
+        change = {"mean": 100 * (point / rp["passive"] - 1), "ci": ci(100 * (boot / rb["passive"] - 1))}
+        row = {"name": f"{name} ({R} seeds)", "track": {"state": "state (oracle)"}.get(_track_of_group(agg), "sensors"),
+               "A8": point, "A8_ci": ci(boot), "change": change, "verdict": verdict(change["ci"]), "gap": None}
+        if "bound" in ref:
+            gap = (rb["passive"] - boot) / (rb["passive"] - rb["bound"])
+            row["gap"] = {"mean": (rp["passive"] - point) / (rp["passive"] - rp["bound"]), "ci": ci(gap)}
+        if versus and versus in ref:
+            ch = {"mean": 100 * (point / rp[versus] - 1), "ci": ci(100 * (boot / rb[versus] - 1))}
+            row["versus"] = dict(ch, verdict=verdict(ch["ci"]))
+        out.append(row)
+    return out
+
+
+def attach_agents(docs: list[dict], aggs: list[dict], versus: str | None = None) -> None:
+    """Put each aggregate's groups into the file of the same set-up and terrains (``doc["agent_rows"]``)."""
+    for agg in aggs:
+        key = _setup_key(agg)
+        track = _track_of_group(agg)
+        match = [d for d in docs if _setup_key(d) == key and (d.get("config", {}).get("obs") or "sensors") == track]
+        if not match:
+            raise ValueError(f"--agents: no evaluate.py file for axle {key[0]}, {key[1]}, track {track} on the same "
+                             f"{len(key[2])} terrains")
+        match[0].setdefault("agent_rows", []).extend(agent_rows(agg, match[0], versus))
+
+
 def _ci(v, f) -> str:
     return "" if v is None else f" [{v[0]:{f}}, {v[1]:{f}}]"
 
@@ -98,7 +177,7 @@ def markdown(docs: list[dict], versus: str | None = None) -> str:
         if versus:
             head += [f"vs {versus} % [paired CI]", "verdict"]
         lines = [f"**{title(d)}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        for r in rows(d, versus):
+        for r in rows(d, versus) + d.get("agent_rows", []):
             ch, g = r["change"], r["gap"]
             cells = [f"`{r['name']}`", r["track"], f"{r['A8']:.3f}{_ci(r['A8_ci'], '.3f')}",
                      "reference" if r["name"] == "passive" else f"{ch['mean']:+.1f}{_ci(ch['ci'], '+.1f')}",
@@ -112,7 +191,8 @@ def markdown(docs: list[dict], versus: str | None = None) -> str:
         parts.append("\n".join(lines))
     note = ("A(8): 4 h daily exposure, rms over the terrains; intervals: 95 % bootstrap over the terrains "
             "(paired for changes); \"beats\" only where the paired interval excludes 0, else \"tie\". "
-            "Gap closed: share of the passive -> bound gap (n/a: bound not evaluated).")
+            "Gap closed: share of the passive -> bound gap (n/a: bound not evaluated). Rows \"NAME (R seeds)\": "
+            "R training seeds, A(8) the mean over seeds, intervals over seeds and terrains (two-level bootstrap).")
     return "\n\n".join(parts) + "\n\n" + note + "\n"
 
 
@@ -123,9 +203,13 @@ def figure(docs: list[dict], path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axs = plt.subplots(1, len(docs), figsize=(4.2 * len(docs), 3.8), squeeze=False)
-    for ax, d in zip(axs[0], docs):
-        rs = [r for r in rows(d) if r["name"] != "passive"]
+    ncol = min(3, len(docs))
+    nrow = -(-len(docs) // ncol)
+    fig, axs = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.8 * nrow), squeeze=False)
+    for ax in axs.flat[len(docs):]:
+        ax.set_visible(False)
+    for ax, d in zip(axs.flat, docs):
+        rs = [r for r in rows(d) + d.get("agent_rows", []) if r["name"] != "passive"]
         x = np.arange(len(rs))
         m = np.array([r["change"]["mean"] for r in rs])
         ci = [r["change"]["ci"] or [r["change"]["mean"]] * 2 for r in rs]
@@ -153,11 +237,14 @@ def main(argv=None) -> int:
     p.add_argument("json", nargs="+", help="evaluate.py --json files (one per axle set-up / track)")
     p.add_argument("--markdown", action="store_true", help="print the Markdown tables")
     p.add_argument("--versus", default=None, metavar="NAME", help="add the paired change against this controller")
+    p.add_argument("--agents", action="append", default=[], metavar="AGG.json",
+                   help="evaluate.py --runs ... --aggregate --json files: their groups as rows (repeatable)")
     p.add_argument("--out", default=None, metavar="FILE.md", help="write the Markdown tables to this file")
     p.add_argument("--figure", default=None, metavar="PNG", help="bars with 95 %% intervals")
     args = p.parse_args(argv)
     try:
         docs = [load(f) for f in args.json]
+        attach_agents(docs, [_load_agg(f) for f in args.agents], args.versus)
         text = markdown(docs, args.versus)
         if args.markdown or not (args.out or args.figure):
             print(text)

@@ -37,8 +37,9 @@ def parse_args(argv, prog: str = "torsioride-evaluate"):
     p.add_argument("--axle", default="both", help="front, rear or both (default both)")
     p.add_argument("--load", default="unloaded", help="unloaded (default) or loaded")
     p.add_argument("--speed-kmh", type=float, default=None, help="forward speed, km/h (default: the env's, 5)")
-    p.add_argument("--policy", default=None, metavar="PATH|pretrained",
-                   help="SB3 run folder or model .zip, or 'pretrained' (agents/pretrained/AXLE_LOAD)")
+    p.add_argument("--policy", default=None, metavar="PATH|pretrained[:VARIANT]",
+                   help="SB3 run folder or model .zip, or 'pretrained' (agents/pretrained/AXLE_LOAD), "
+                        "'pretrained:VARIANT' (agents/pretrained/AXLE_LOAD_VARIANT, e.g. oracle)")
     p.add_argument("--controller", action="append", default=None, metavar="NAME",
                    help="built-in controller (repeatable, or comma-separated)")
     p.add_argument("--all", action="store_true", help="every built-in controller (and --policy if given)")

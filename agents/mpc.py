@@ -46,9 +46,14 @@ from torsioride_env.simulate import ContinuousRide, zoh
 
 from .controllers import CLIPPED_LQR_RHO, Controller, comfort_lqr_gain, comfort_lqr_gain_terrain
 
-#: default horizon (control steps): the best of N = 2, 3, 5 on the tuning terrains 20000-20002
-#: (3 x 10 s, unloaded, front and both; no evaluation terrain): front +0.08 / +0.03 / +0.03 %,
-#: both +1.11 / +0.26 / +0.55 % A(8) against clipped_lqr (docs/agents.md, "Yardsticks")
+#: default horizon (control steps) per axle set-up and track: the best of N = 1, 2, 3, 5 on the
+#: tuning terrains 20000-20003 (4 x 30 s, unloaded; no evaluation terrain), a tie going to the
+#: shorter one (``python benchmarks/tune_mpc.py``, docs/agents.md "Yardsticks").  N = 1 is the law
+#: itself (lqg on sensors, clipped_lqr on state); the longer horizons changed A(8) by -0.31 ..
+#: +0.74 % against it there, so where N = 1 won the MPC *is* that law.
+HORIZONS = {("front", "sensors"): 1, ("front", "state"): 1, ("rear", "sensors"): 1, ("rear", "state"): 3,
+            ("both", "sensors"): 5, ("both", "state"): 5}
+#: the horizon of a set-up without an entry above
 HORIZON = 3
 
 
@@ -193,7 +198,8 @@ class SemiActiveMPC(Controller):
     """Causal semi-active MPC (module docstring) on either track: the oracle state decoded from
     the ``state`` observation, or on ``sensors`` the Kalman filter of :mod:`agents.observer`.
 
-    ``horizon``: N control steps (N = 1 with ``lag=False`` is clipped_lqr); ``rho``: the LQR effort
+    ``horizon``: N control steps (default :data:`HORIZONS` of the set-up and track; N = 1 with
+    ``lag=False`` is clipped_lqr, or lqg on the sensors track); ``rho``: the LQR effort
     weight (default ``CLIPPED_LQR_RHO`` of the set-up); ``eps``: OSQP's absolute and relative
     tolerance; ``lag``: model the env's first-order actuator in the prediction (measured worse,
     off by default); ``discount``: weight discount^k of the k-th deviation term (1 = the cost above).
@@ -201,13 +207,15 @@ class SemiActiveMPC(Controller):
 
     obs_mode = None  # any track
 
-    def __init__(self, env, horizon: int = HORIZON, rho: float | None = None, eps: float = 1e-8, lag: bool = False,
+    def __init__(self, env, horizon: int | None = None, rho: float | None = None, eps: float = 1e-8, lag: bool = False,
                  discount: float = 1.0):
         from .observer import state_source
 
         f = _face(env)
         self.src = state_source(env)
         self.track = self.src.track
+        if horizon is None:
+            horizon = HORIZONS.get((f["config"].axle, self.track), HORIZON)
         if int(horizon) != horizon or horizon < 1:
             raise ValueError(f"horizon must be a positive integer (control steps), got {horizon!r}")
         axle = f["config"].axle

@@ -401,11 +401,15 @@ def _find_vecnormalize(folder: Path, stem: str) -> Path | None:
 
 
 def resolve_policy_path(path: str, axle: str, load: str) -> tuple[Path, Path | None, Path | None]:
-    """(model.zip, normalisation file or None, config.json or None) of ``--policy PATH|pretrained``."""
-    if path == "pretrained":
-        p = PRETRAINED_DIR / f"{axle}_{load}"
+    """(model.zip, normalisation file or None, config.json or None) of ``--policy PATH|pretrained[:VARIANT]``
+    (``pretrained``: agents/pretrained/AXLE_LOAD; ``pretrained:VARIANT``: AXLE_LOAD_VARIANT)."""
+    if path == "pretrained" or path.startswith("pretrained:"):
+        variant = path.partition(":")[2]
+        p = PRETRAINED_DIR / (f"{axle}_{load}" + (f"_{variant}" if variant else ""))
         if not p.exists():
-            raise AgentError(f"no pretrained agent for axle={axle!r}, load={load!r} (expected {p})")
+            have = sorted(q.name for q in PRETRAINED_DIR.iterdir() if q.is_dir())
+            raise AgentError(f"no pretrained agent {path!r} for axle={axle!r}, load={load!r} (expected {p}; "
+                             f"shipped: {', '.join(have)})")
     else:
         p = Path(path)
     if p.is_dir():
@@ -580,7 +584,7 @@ def load_policy(path: str, axle: str, load: str, trust_pickle: bool = False) -> 
                 verify_manifest(folder, files)
                 break
         else:
-            if path == "pretrained":
+            if path == "pretrained" or path.startswith("pretrained:"):
                 raise RunFileError(f"{PRETRAINED_DIR / MANIFEST} is missing: the shipped agents cannot be verified")
     except RunFileError as e:
         raise AgentError(str(e)) from None

@@ -10,7 +10,10 @@ Units: A(8) in m/s^2 (4 h exposure), changes in %, gap closed as a fraction, tim
 * ``bound``: on each terrain, the best *commanded* damping schedule found by L-BFGS-B on the env's
   exact discrete model with its actuator lag (:func:`agents.bound.solve_commands`), started from
   the realised commands of the best causal controller of this evaluation on that terrain
-  (``1 - PASSIVE_SHARE`` of the time) and from the constant nominal command (``PASSIVE_SHARE``);
+  (``1 - CONSTANT_SHARE`` of the time) and from the constant command of ``best_constant`` (the
+  constant damping with the lowest frequency-domain A(8), ``CONSTANT_SHARE``; it reaches far deeper
+  optima than the nominal, passive, command: both axles, terrain 10000, 24 s each: 0.365 against
+  0.510 m/s^2);
   terrains are solved in parallel processes (``workers``).  The reported A(8) is the schedule
   replayed through the environment.  The descent is monotone on the model, which is the env's to
   rounding, so the bound is below every causal controller on every terrain; should the replay of
@@ -30,10 +33,10 @@ import numpy as np
 BOUND_SECONDS = 40.0
 #: causal controllers whose realised schedules start the bound, per terrain (best first)
 BOUND_STARTS = 1
-#: share of the bound's time given to the start from the constant nominal (passive) command, which
-#: reaches deeper optima than a causal controller's schedule (docs/agents.md); the rest goes to the
-#: causal starts (which make the bound below every causal controller)
-PASSIVE_SHARE = 0.6
+#: share of the bound's time given to the start from the constant command of best_constant, which
+#: reaches deeper optima than a causal controller's schedule or the nominal command (docs/agents.md);
+#: the rest goes to the causal starts (which make the bound below every causal controller)
+CONSTANT_SHARE = 0.6
 
 
 def track_label(mode: str | None) -> str:
@@ -75,22 +78,39 @@ def _bound_one(job):
     import torsioride_env  # noqa: F401
     from . import bound as B
 
-    env_kw, seed, starts, seconds = job
+    env_kw, seed, starts, seconds, const = job
     with threadpool_limits(limits=1, user_api="blas"):
         env = gym.make("TorsioRide-v0", **dict(env_kw, obs_mode="state"))
         u = env.unwrapped
         P, _ = B.problem_from_env(env, seed)
         cmds = {name: u.action_to_ct(a) for name, a in starts.items()}
         res = B.solve_commands(P, cmds, u.ct_nominal, u.config.lag_weights,
-                               time_limit=(1.0 - PASSIVE_SHARE) * seconds / max(len(cmds), 1))
-        if PASSIVE_SHARE > 0:
-            rp = B.solve_commands(P, {"passive_constant": np.tile(u.ct_nominal, (P.K, 1))}, u.ct_nominal,
-                                  u.config.lag_weights, time_limit=PASSIVE_SHARE * seconds)
+                               time_limit=(1.0 - CONSTANT_SHARE) * seconds / max(len(cmds), 1))
+        if CONSTANT_SHARE > 0:
+            rp = B.solve_commands(P, {"best_constant": np.tile(u.action_to_ct(const), (P.K, 1))}, u.ct_nominal,
+                                  u.config.lag_weights, time_limit=CONSTANT_SHARE * seconds)
             res["starts"].update(rp["starts"])
             if rp["J"] < res["J"]:
                 res.update({k: rp[k] for k in ("cmd", "J", "A8", "start")})
         env.close()
     return seed, res["A8"], u.ct_to_action(res["cmd"]), {"start": res["start"], "starts": res["starts"]}
+
+
+def best_constant_action(env_kw: dict, schedules: dict) -> np.ndarray:
+    """The constant action of ``best_constant`` (n_links,): from its recorded schedule if it was
+    evaluated, else built for the set-up (agents.controllers.best_constant)."""
+    if "best_constant" in schedules:
+        return np.asarray(schedules["best_constant"], np.float32)[0, 0].copy()
+    import gymnasium as gym
+
+    import torsioride_env  # noqa: F401
+    from .controllers import make_controller
+
+    env = gym.make("TorsioRide-v0", **dict(env_kw, obs_mode="state"))
+    try:
+        return np.asarray(make_controller("best_constant", env).action, np.float32).copy()
+    finally:
+        env.close()
 
 
 def run_bound(env_kw: dict, seeds: list, per_terrain: dict, schedules: dict, seconds: float = BOUND_SECONDS,
@@ -104,13 +124,14 @@ def run_bound(env_kw: dict, seeds: list, per_terrain: dict, schedules: dict, sec
     t0 = time.perf_counter()
     names = [n for n in schedules if n in per_terrain]
     A = np.array([per_terrain[n] for n in names])  # (controllers, terrains)
+    const = best_constant_action(env_kw, schedules)
     jobs = []
     for j, s in enumerate(seeds):
         order = np.argsort(A[:, j], kind="stable")[:BOUND_STARTS]
-        jobs.append((env_kw, int(s), {names[i]: schedules[names[i]][j] for i in order}, float(seconds)))
+        jobs.append((env_kw, int(s), {names[i]: schedules[names[i]][j] for i in order}, float(seconds), const))
     workers = workers or min(len(jobs), max(1, min(2, os.cpu_count() or 1)))
     log(f"bound: {len(jobs)} terrains, {seconds:.0f} s each, {workers} processes, starts from the best "
-        f"causal schedule of each terrain and from the passive one")
+        f"causal schedule of each terrain and from best_constant's constant one")
     out = {}
     if workers > 1:
         with ProcessPoolExecutor(workers) as ex:

@@ -48,9 +48,9 @@ def run_axle(axle: str, seeds: list, horizon: int | None, bound_seconds: float, 
     from agents import bound as B
     from agents.controllers import make_controller
     from agents.evaluation import run_episodes, with_time_limit
-    from agents.mpc import HORIZON, SemiActiveMPC
+    from agents.mpc import SemiActiveMPC
 
-    horizon = HORIZON if horizon is None else int(horizon)
+    horizon = None if horizon is None else int(horizon)
     kw = with_time_limit(dict(axle=axle, obs_mode="state", episode_s=episode_s))
     env = gym.make("TorsioRide-v0", **kw)
     per, secs = {}, {}
@@ -63,7 +63,7 @@ def run_axle(axle: str, seeds: list, horizon: int | None, bound_seconds: float, 
     mpc = SemiActiveMPC(env, horizon=horizon, lag=False)
     per["mpc"] = _a8(run_episodes(mpc, kw, seeds))
     secs["mpc"] = time.perf_counter() - t0
-    log(f"  {'mpc N=%d' % horizon:<18} A8 {np.round(per['mpc'], 4).tolist()}  ({secs['mpc']:.1f} s, "
+    log(f"  {'mpc N=%d' % mpc.horizon:<18} A8 {np.round(per['mpc'], 4).tolist()}  ({secs['mpc']:.1f} s, "
         f"{1e3 * mpc.time_per_step():.2f} ms per vehicle step)")
     bounds, acts, acts0, rec = [], [], [], []
     t0 = time.perf_counter()
@@ -114,7 +114,7 @@ def main(argv=None):
     ap.add_argument("--axle", default="front,both")
     ap.add_argument("--episodes", type=int, default=4)
     ap.add_argument("--seed0", type=int, default=10000)
-    ap.add_argument("--horizon", type=int, default=None, help="MPC horizon (default agents.mpc.HORIZON)")
+    ap.add_argument("--horizon", type=int, default=None, help="MPC horizon (default agents.mpc.HORIZONS of the set-up)")
     ap.add_argument("--bound-seconds", type=float, default=60.0, help="L-BFGS-B time per start and terrain")
     ap.add_argument("--episode-s", type=float, default=30.0)
     ap.add_argument("--json", default=None)

@@ -69,3 +69,49 @@ def test_without_bound_gap_is_na_and_bad_input(tmp_path, capsys):
     bad.write_text(json.dumps({"controllers": {"x": {}}}))
     assert R.main([str(bad)]) == 2
     assert "not an evaluate.py" in capsys.readouterr().err
+
+
+def _synthetic_agg(tmp_path, per, runs):
+    seeds = list(range(10000, 10016))
+    groups = {n: {"runs": [f"runs/{n}_s{k}" for k in range(len(a))], "per_terrain": np.asarray(a).tolist()}
+              for n, a in runs.items()}
+    groups["passive"] = {"runs": ["passive"], "per_terrain": [list(per["passive"])]}
+    agg = {"groups": groups, "aggregate": {}, "config": {"axle": "both", "env_kwargs": {"axle": "both",
+                                                                                       "load": "unloaded"},
+                                                          "terrain_seeds": seeds}}
+    f = tmp_path / "agg.json"
+    f.write_text(json.dumps(agg))
+    return f
+
+
+def test_agent_rows_over_seeds_and_terrains(tmp_path):
+    """Groups of training seeds as rows: A(8) the mean over seeds of each seed's rms over the
+    terrains, two-level intervals (wider with spread over seeds), gap closed and the paired change
+    against a law; a group equal to the law on every terrain ties with it exactly."""
+    f, per = _synthetic_json(tmp_path)
+    rng = np.random.default_rng(1)
+    runs = {"sac": per["good"][None] * np.exp(rng.normal(0, 0.01, (5, 1))),  # -10 %, seeds +-1 %
+            "spread": per["good"][None] * np.exp(rng.normal(0, 0.3, (5, 1))),  # seeds far apart
+            "same": np.tile(per["good"], (5, 1))}
+    d = R.load(f)
+    R.attach_agents([d], [R._load_agg(_synthetic_agg(tmp_path, per, runs))], versus="good")
+    rows = {r["name"]: r for r in d["agent_rows"]}
+    assert set(rows) == {"sac (5 seeds)", "spread (5 seeds)", "same (5 seeds)"}
+    sac = rows["sac (5 seeds)"]
+    want = np.mean(np.sqrt(np.mean(runs["sac"] ** 2, axis=1)))
+    assert sac["A8"] == pytest.approx(want, rel=1e-12) and sac["A8_ci"][0] <= sac["A8"] <= sac["A8_ci"][1]
+    assert sac["verdict"] == "beats" and sac["change"]["mean"] == pytest.approx(100 * (want / np.sqrt(np.mean(
+        per["passive"] ** 2)) - 1), rel=1e-12)
+    pb = [np.sqrt(np.mean(per[k] ** 2)) for k in ("passive", "bound")]
+    assert sac["gap"]["mean"] == pytest.approx((pb[0] - want) / (pb[0] - pb[1]), rel=1e-12)
+    w = lambda r: r["change"]["ci"][1] - r["change"]["ci"][0]  # noqa: E731
+    assert w(rows["spread (5 seeds)"]) > 5 * w(sac)
+    same = rows["same (5 seeds)"]["versus"]
+    assert same["mean"] == pytest.approx(0.0, abs=1e-12) and same["ci"] == pytest.approx([0.0, 0.0], abs=1e-12)
+    assert same["verdict"] == "tie"
+    md = R.markdown([d], versus="good")
+    assert "| `sac (5 seeds)` | sensors |" in md and "training seeds" in md
+    bad = {"x": np.ones((2, 8))}
+    with pytest.raises(ValueError, match="terrains"):
+        R.attach_agents([R.load(f)], [R._load_agg(_synthetic_agg(tmp_path, per, bad))])
+    assert R.main([str(f), "--agents", str(tmp_path / "missing.json")]) == 2
