@@ -258,7 +258,8 @@ class ExperimentManager:
         span = c.get("residual_span")
         kw = {"action_param": c["action_param"], "residual_span": span}
         seed = c["seed"] + 7919 * len(c["history"])  # a resumed run draws new training terrains
-        self.train_env = make_sb3_vec_env(c["env_kwargs"], c["n_envs"], "train", seed=seed, **kw)
+        self.train_env = make_sb3_vec_env(c["env_kwargs"], c["n_envs"], "train", seed=seed,
+                                          twin=bool(run.get("twin_reward")), **kw)  # the twin: training only
         self.eval_env = make_sb3_vec_env(c["env_kwargs"], c["n_eval_episodes"], "fixed", seed_base=VALID_SEED_BASE, **kw)
         norm_kw = run.get("normalize") or {}
         gamma = float(c["hyperparams"].get("gamma", 0.99))
@@ -345,11 +346,12 @@ class ExperimentManager:
         kw = c["env_kwargs"]
         track = kw.get("obs_mode", "sensors")
         ap = c.get("action_param") or "affine"
+        twin = bool(split_hyperparams(c["hyperparams"], c["algo"])[1].get("twin_reward"))
         act = (f"residual over {ap.split(':', 1)[1]} (span {c.get('residual_span') or 0.5})" if ap.startswith("residual:")
                else {"log_ratio": "log damping ratio, from scratch", "affine": "damping, from scratch"}.get(ap, ap))
         return (f"training {c['algo'].upper()} for {self.learn_steps} steps ({c['n_envs']} vehicles) into {self.out}: "
                 f"axle {c['axle']}, {c['load']}, track {track}{' (oracle)' if track == 'state' else ''}, "
-                f"action {act}, recipe {c.get('hyperparams_file') or 'default'}")
+                f"action {act}{', passive-twin reward' if twin else ''}, recipe {c.get('hyperparams_file') or 'default'}")
 
     def write_progress(self, complete: bool) -> None:
         p = self.progress

@@ -97,10 +97,24 @@ def entries(value, key: str) -> list[tuple[str, dict]]:
     return out
 
 
+#: the reward wrappers an ``env_wrapper`` list may hold before its action wrapper (training only)
+TWIN_WRAPPER = "torsioride_env.twin.PassiveTwinReward"
+
+
+def twin_of_wrappers(value) -> bool:
+    """Whether an ``env_wrapper`` value holds the passive-twin reward (:mod:`torsioride_env.twin`)."""
+    items = entries(value, "env_wrapper")
+    twins = [i for i, (name, _) in enumerate(items) if name == TWIN_WRAPPER]
+    if twins and (twins != [0] or items[0][1]):
+        raise RecipeError(f"env_wrapper: {TWIN_WRAPPER} comes first, once, without arguments")
+    return bool(twins)
+
+
 def action_of_wrappers(value) -> tuple[str, float | None]:
     """(action_param, residual_span) of an ``env_wrapper`` value: ``affine`` (none),
-    ``log_ratio`` or ``residual:<base>`` (the run record's names, :func:`agents.sb3.agent_to_env_action`)."""
-    items = entries(value, "env_wrapper")
+    ``log_ratio`` or ``residual:<base>`` (the run record's names, :func:`agents.sb3.agent_to_env_action`);
+    a leading passive-twin reward wrapper is read by :func:`twin_of_wrappers`."""
+    items = [it for it in entries(value, "env_wrapper") if it[0] != TWIN_WRAPPER]
     if len(items) > 1:
         raise RecipeError(f"env_wrapper: one action wrapper at most, got {len(items)}")
     if not items:
@@ -109,7 +123,7 @@ def action_of_wrappers(value) -> tuple[str, float | None]:
     cls = name.rpartition(".")[2]
     if name.rpartition(".")[0] != WRAPPER_MODULE or cls not in ("LogRatioAction", "ResidualAction"):
         raise RecipeError(f"env_wrapper: {name!r} is not an action wrapper of {WRAPPER_MODULE} "
-                          "(LogRatioAction, ResidualAction)")
+                          f"(LogRatioAction, ResidualAction) nor the reward wrapper {TWIN_WRAPPER}")
     if cls == "LogRatioAction":
         if kw:
             raise RecipeError(f"env_wrapper: LogRatioAction takes no arguments, got {sorted(kw)}")
@@ -120,9 +134,15 @@ def action_of_wrappers(value) -> tuple[str, float | None]:
     return f"residual:{kw.get('base', 'clipped_lqr')}", (None if kw.get("span") is None else float(kw["span"]))
 
 
-def action_wrappers(action_param: str, residual_span: float | None = None) -> list:
-    """[(wrapper class, kwargs)] of a run's ``action_param`` (for torsioride_env.sb3.make_vec_env)."""
+def action_wrappers(action_param: str, residual_span: float | None = None, twin: bool = False) -> list:
+    """[(wrapper class, kwargs)] of a run's ``action_param`` (for torsioride_env.sb3.make_vec_env),
+    after the passive-twin reward with ``twin``."""
     from torsioride_env import wrappers as w
+
+    if twin:
+        from torsioride_env.twin import PassiveTwinReward
+
+        return [(PassiveTwinReward, {})] + action_wrappers(action_param, residual_span)
 
     if action_param in (None, "", "affine"):
         return []

@@ -203,7 +203,7 @@ def split_hyperparams(hp: dict, algo: str | None = None) -> tuple[dict, dict]:
 def _recipe_settings(hp: dict, run: dict) -> None:
     """run["action_param"], run["residual_span"], run["callback"] of ``env_wrapper`` / ``callback``
     (or of an old record's keys, popped from ``hp``)."""
-    from .recipes import LEGACY_KEYS, RecipeError, action_of_wrappers, entries, legacy_callbacks
+    from .recipes import LEGACY_KEYS, RecipeError, action_of_wrappers, entries, legacy_callbacks, twin_of_wrappers
 
     legacy = {k: hp.pop(k) for k in LEGACY_KEYS if k in hp}
     try:
@@ -214,7 +214,9 @@ def _recipe_settings(hp: dict, run: dict) -> None:
             run["residual_span"] = legacy.get("residual_span")
             run["callback"] = legacy_callbacks(legacy)
         else:
-            run["action_param"], run["residual_span"] = action_of_wrappers(run.pop("env_wrapper", None))
+            wr = run.pop("env_wrapper", None)
+            run["action_param"], run["residual_span"] = action_of_wrappers(wr)
+            run["twin_reward"] = twin_of_wrappers(wr)
             run["callback"] = entries(run.get("callback"), "callback")
     except RecipeError as e:
         raise AgentError(str(e)) from None
@@ -293,7 +295,8 @@ class ActionMap:
 
 # ----------------------------------------------------------------------------- environments
 def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 0, seed_base: int = 0,
-                     monitor: bool = True, action_param: str = "affine", residual_span: float | None = None):
+                     monitor: bool = True, action_param: str = "affine", residual_span: float | None = None,
+                     twin: bool = False):
     """The run's VecEnv: the public helper :func:`torsioride_env.sb3.make_vec_env` (native vector
     env, the vector mirror of the run's action wrapper, SB3 adapter, VecMonitor)."""
     from torsioride_env.sb3 import make_vec_env
@@ -301,7 +304,7 @@ def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 
     from .recipes import RecipeError, action_wrappers
 
     try:
-        wrappers = action_wrappers(action_param, residual_span)
+        wrappers = action_wrappers(action_param, residual_span, twin)
     except RecipeError as e:
         raise AgentError(str(e)) from None
     return make_vec_env(ENV_ID, n_envs, seed=seed, wrapper_class=wrappers, seed_mode=seed_mode, seed_base=seed_base,

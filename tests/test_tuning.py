@@ -169,6 +169,7 @@ def check_report_and_retrain(storage_spec, name, study, tmp, capsys):
     assert (out / "best_model.zip").is_file() and (out / "final_eval.json").is_file()
 
 
+@pytest.mark.ecosystem
 def test_two_workers_journal_file(files, tmp_path, capsys):
     storage = str(tmp_path / "study.log")
     t0 = time.time()
@@ -245,6 +246,7 @@ def _has_user(pwd, name: str) -> bool:
         return False
 
 
+@pytest.mark.ecosystem
 def test_two_workers_postgresql(postgres, files, tmp_path, capsys):
     t0 = time.time()
     seed, outs = two_workers(files, postgres, "ppo_tiny_pg", tmp_path)
@@ -392,6 +394,7 @@ def test_a_worker_with_other_settings_is_refused(files):
         check_study_settings(study, TuneSettings(**{**s.__dict__, "timesteps": 512}))
 
 
+@pytest.mark.ecosystem
 def test_preempted_trial_is_saved_queued_again_and_finished(files, tmp_path, monkeypatch, capsys):
     """SIGTERM during a trial (a pre-empted job): the run is saved, the worker exits 143, the trial
     is failed and queued again with the same parameters; the next worker finishes it."""

@@ -103,3 +103,34 @@ def test_vector_twin_matches_single_through_autoreset():
 def test_twin_refuses_unbounded_episode():
     with pytest.raises(ValueError, match="bounded episode"):
         PassiveTwinReward(TorsioRideEnv(axle="both", episode_s=None))
+
+
+def test_twin_as_a_recipe_option():
+    """The passive-twin reward as the first ``env_wrapper`` entry of a recipe: train.py reads it
+    (``twin_reward``), applies its vector mirror to the training vehicles, and a vehicle at the
+    passive action then earns exactly 0; misplaced or with arguments it is refused."""
+    import numpy as np
+
+    from agents.recipes import RecipeError, twin_of_wrappers
+    from agents.sb3 import AgentError, make_sb3_vec_env, split_hyperparams
+    from torsioride_env.twin import PassiveTwinReward, PassiveTwinRewardVector
+    from torsioride_env.wrappers import vector_mirror
+
+    assert vector_mirror(PassiveTwinReward) is PassiveTwinRewardVector
+    wr = ["torsioride_env.twin.PassiveTwinReward", "torsioride_env.wrappers.LogRatioAction"]
+    _, run = split_hyperparams({"env_wrapper": wr}, "ppo")
+    assert run["twin_reward"] is True and run["action_param"] == "log_ratio"
+    assert split_hyperparams({"env_wrapper": wr[1:]}, "ppo")[1]["twin_reward"] is False
+    for bad in (wr[::-1], [{wr[0]: {"x": 1}}, wr[1]]):
+        with pytest.raises(RecipeError, match="comes first"):
+            twin_of_wrappers(bad)
+    with pytest.raises(AgentError, match="comes first"):
+        split_hyperparams({"env_wrapper": wr[::-1]}, "ppo")
+    v = make_sb3_vec_env({"axle": "front", "preroll_s": 0.2}, 3, "train", seed=0, twin=True, action_param="log_ratio")
+    v.reset()
+    for _ in range(5):
+        _, r, _, _ = v.step(np.zeros((3, 2), np.float32))
+        np.testing.assert_array_equal(r, 0.0)
+    _, r, _, _ = v.step(np.ones((3, 2), np.float32))
+    assert np.all(r != 0.0)
+    v.close()

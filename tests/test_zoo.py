@@ -84,6 +84,7 @@ RUNNER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.ecosystem
 def test_rl_zoo3_trains_every_shipped_file(tmp_path):
     """``python -m rl_zoo3.train --algo ALGO --env TorsioRide-v0 --gym-packages torsioride_env -conf
     FILE -n 2000`` exits 0 for every shipped file, as written: no --eval-env-kwargs, since every

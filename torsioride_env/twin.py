@@ -19,7 +19,17 @@ policy still sees only its own sensors; the twin is a training device, never a s
 Evaluation uses the plain environment (A(8) is in ``info`` either way).
 
 Use: ``PassiveTwinReward(gym.make("TorsioRide-v0", ...))`` on a single env,
-``PassiveTwinRewardVector(TorsioRideVectorEnv(n, ...))`` on the native vector env.  Terminations
+``PassiveTwinRewardVector(TorsioRideVectorEnv(n, ...))`` on the native vector env (the vector
+mirror of the single-env wrapper, ``torsioride_env.wrappers.vector_mirror``).  In a recipe
+(agents/hyperparams/*.yml, rl-zoo3's format) it is an ``env_wrapper`` entry before the action
+wrapper::
+
+    env_wrapper:
+      - torsioride_env.twin.PassiveTwinReward
+      - torsioride_env.wrappers.LogRatioAction
+
+train.py applies it to the training vehicles only (its validation and evaluation use the plain
+reward; model selection is unchanged: on fixed terrains the twin's return is a constant).  Terminations
 never happen and episodes have a fixed length, so the twin stays aligned with the agent's
 vehicle through every (auto)reset.  Costs one more simulated vehicle per vehicle.
 """
@@ -117,3 +127,6 @@ class PassiveTwinRewardVector(VectorWrapper):
             raise RuntimeError("the passive twins lost step with the agents' vehicles (episode ends differ)")
         info = dict(info, reward_env=np.asarray(r).copy(), reward_twin=np.asarray(r_twin).copy())
         return obs, np.asarray(r) - np.asarray(r_twin), term, trunc, info
+
+
+PassiveTwinReward.vector_wrapper = PassiveTwinRewardVector
