@@ -256,7 +256,7 @@ class ExperimentManager:
         c = self.config
         _, run = split_hyperparams(c["hyperparams"], c["algo"])
         span = c.get("residual_span")
-        kw = {"action_param": c["action_param"], "residual_span": span}
+        kw = {"action_param": c["action_param"], "residual_span": span, "observe_base": bool(run.get("observe_base"))}
         seed = c["seed"] + 7919 * len(c["history"])  # a resumed run draws new training terrains
         self.train_env = make_sb3_vec_env(c["env_kwargs"], c["n_envs"], "train", seed=seed,
                                           twin=bool(run.get("twin_reward")), **kw)  # the twin: training only

@@ -128,21 +128,31 @@ def action_of_wrappers(value) -> tuple[str, float | None]:
         if kw:
             raise RecipeError(f"env_wrapper: LogRatioAction takes no arguments, got {sorted(kw)}")
         return "log_ratio", None
-    unknown = sorted(set(kw) - {"base", "span"})
-    if unknown or not isinstance(kw.get("base", "clipped_lqr"), str):
-        raise RecipeError(f"env_wrapper: ResidualAction takes 'base' (a controller name) and 'span', got {kw}")
+    unknown = sorted(set(kw) - {"base", "span", "observe_base"})
+    if unknown or not isinstance(kw.get("base", "clipped_lqr"), str) or not isinstance(kw.get("observe_base", False), bool):
+        raise RecipeError(f"env_wrapper: ResidualAction takes 'base' (a controller name), 'span' and 'observe_base' "
+                          f"(true/false), got {kw}")
     return f"residual:{kw.get('base', 'clipped_lqr')}", (None if kw.get("span") is None else float(kw["span"]))
 
 
-def action_wrappers(action_param: str, residual_span: float | None = None, twin: bool = False) -> list:
+def observe_base_of_wrappers(value) -> bool:
+    """Whether the ``env_wrapper`` value's residual shows its base action in the observation."""
+    items = [it for it in entries(value, "env_wrapper") if it[0].rpartition(".")[2] == "ResidualAction"]
+    return bool(items and items[0][1].get("observe_base", False))
+
+
+def action_wrappers(action_param: str, residual_span: float | None = None, twin: bool = False,
+                    observe_base: bool = False) -> list:
     """[(wrapper class, kwargs)] of a run's ``action_param`` (for torsioride_env.sb3.make_vec_env),
-    after the passive-twin reward with ``twin``."""
+    after the passive-twin reward with ``twin``; a residual shows its base action with ``observe_base``."""
     from torsioride_env import wrappers as w
 
     if twin:
         from torsioride_env.twin import PassiveTwinReward
 
-        return [(PassiveTwinReward, {})] + action_wrappers(action_param, residual_span)
+        return [(PassiveTwinReward, {})] + action_wrappers(action_param, residual_span, observe_base=observe_base)
+    if observe_base and not str(action_param).startswith("residual:"):
+        raise RecipeError("observe_base needs a residual action (ResidualAction)")
 
     if action_param in (None, "", "affine"):
         return []
@@ -152,6 +162,8 @@ def action_wrappers(action_param: str, residual_span: float | None = None, twin:
         kw = {"base": action_param.split(":", 1)[1]}
         if residual_span is not None:
             kw["span"] = float(residual_span)
+        if observe_base:
+            kw["observe_base"] = True
         return [(w.ResidualAction, kw)]
     raise RecipeError(f"unknown action_param {action_param!r}; allowed: affine, log_ratio, residual:<controller>")
 

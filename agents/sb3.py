@@ -34,15 +34,12 @@ from torsioride_env.envs.config import DEFAULT_CT_RANGE
 
 from .controllers import Controller, env_action_dim, env_config
 from .runfiles import spaces_from_record, spaces_record  # noqa: F401 (config.json's "spaces")
+from .errors import AgentError  # noqa: F401 (re-exported: agents.sb3.AgentError)
+from .policy_paths import PRETRAINED_DIR, _find_vecnormalize, read_policy_config, resolve_policy_path  # noqa: F401
 
 ALGOS = ("sac", "td3", "ppo")
 ENV_ID = "TorsioRide-v0"
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
-PRETRAINED_DIR = Path(__file__).parent / "pretrained"
-
-
-class AgentError(Exception):
-    """A user-facing error (bad file, mismatching policy...): printed as one line."""
 
 
 def algo_class(algo: str):
@@ -203,7 +200,8 @@ def split_hyperparams(hp: dict, algo: str | None = None) -> tuple[dict, dict]:
 def _recipe_settings(hp: dict, run: dict) -> None:
     """run["action_param"], run["residual_span"], run["callback"] of ``env_wrapper`` / ``callback``
     (or of an old record's keys, popped from ``hp``)."""
-    from .recipes import LEGACY_KEYS, RecipeError, action_of_wrappers, entries, legacy_callbacks, twin_of_wrappers
+    from .recipes import (LEGACY_KEYS, RecipeError, action_of_wrappers, entries, legacy_callbacks,
+                          observe_base_of_wrappers, twin_of_wrappers)
 
     legacy = {k: hp.pop(k) for k in LEGACY_KEYS if k in hp}
     try:
@@ -217,6 +215,7 @@ def _recipe_settings(hp: dict, run: dict) -> None:
             wr = run.pop("env_wrapper", None)
             run["action_param"], run["residual_span"] = action_of_wrappers(wr)
             run["twin_reward"] = twin_of_wrappers(wr)
+            run["observe_base"] = observe_base_of_wrappers(wr)
             run["callback"] = entries(run.get("callback"), "callback")
     except RecipeError as e:
         raise AgentError(str(e)) from None
@@ -285,18 +284,25 @@ class ActionMap:
         if self.base is not None:
             self.base.reset()
 
-    def __call__(self, u, raw_obs):
-        base = None if self.base is None else self.base(raw_obs)
+    def base_action(self, raw_obs):
+        """The base law's action for this observation (None without a base law); call once per observation."""
+        return None if self.base is None else np.asarray(self.base(raw_obs), np.float32)
+
+    def apply(self, u, base):
+        """The environment action of agent output ``u`` over the base action ``base`` (from :meth:`base_action`)."""
         a = agent_to_env_action(u, self.action_param, self.ct_range, base, self.residual_span)
         if self.base is not None:
             self.base.applied(a)  # the base law's estimator predicts with the damping really sent
         return a
 
+    def __call__(self, u, raw_obs):
+        return self.apply(u, self.base_action(raw_obs))
+
 
 # ----------------------------------------------------------------------------- environments
 def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 0, seed_base: int = 0,
                      monitor: bool = True, action_param: str = "affine", residual_span: float | None = None,
-                     twin: bool = False):
+                     twin: bool = False, observe_base: bool = False):
     """The run's VecEnv: the public helper :func:`torsioride_env.sb3.make_vec_env` (native vector
     env, the vector mirror of the run's action wrapper, SB3 adapter, VecMonitor)."""
     from torsioride_env.sb3 import make_vec_env
@@ -304,7 +310,7 @@ def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 
     from .recipes import RecipeError, action_wrappers
 
     try:
-        wrappers = action_wrappers(action_param, residual_span, twin)
+        wrappers = action_wrappers(action_param, residual_span, twin, observe_base)
     except RecipeError as e:
         raise AgentError(str(e)) from None
     return make_vec_env(ENV_ID, n_envs, seed=seed, wrapper_class=wrappers, seed_mode=seed_mode, seed_base=seed_base,
@@ -395,55 +401,6 @@ def restore_weights(model, path) -> None:
 
 
 # ----------------------------------------------------------------------------- loaded policies
-def _find_vecnormalize(folder: Path, stem: str) -> Path | None:
-    prefix = "best_" if stem == "best_model" else ""
-    for name in (f"{prefix}vecnormalize.json", "vecnormalize.json", f"{prefix}vecnormalize.pkl", "vecnormalize.pkl"):
-        if (folder / name).exists():
-            return folder / name
-    return None
-
-
-def resolve_policy_path(path: str, axle: str, load: str) -> tuple[Path, Path | None, Path | None]:
-    """(model.zip, normalisation file or None, config.json or None) of ``--policy PATH|pretrained[:VARIANT]``
-    (``pretrained``: agents/pretrained/AXLE_LOAD; ``pretrained:VARIANT``: AXLE_LOAD_VARIANT)."""
-    if path == "pretrained" or path.startswith("pretrained:"):
-        variant = path.partition(":")[2]
-        p = PRETRAINED_DIR / (f"{axle}_{load}" + (f"_{variant}" if variant else ""))
-        if not p.exists():
-            have = sorted(q.name for q in PRETRAINED_DIR.iterdir() if q.is_dir())
-            raise AgentError(f"no pretrained agent {path!r} for axle={axle!r}, load={load!r} (expected {p}; "
-                             f"shipped: {', '.join(have)})")
-    else:
-        p = Path(path)
-    if p.is_dir():
-        for stem in ("best_model", "model"):
-            if (p / f"{stem}.zip").exists():
-                zp = p / f"{stem}.zip"
-                break
-        else:
-            raise AgentError(f"policy folder {p} has no model.zip or best_model.zip")
-    else:
-        zp = p if p.suffix == ".zip" or p.exists() else p.with_suffix(".zip")
-        if not zp.exists():
-            raise AgentError(f"policy file not found: {path}")
-    cfg = zp.parent / "config.json"
-    return zp, _find_vecnormalize(zp.parent, zp.stem), (cfg if cfg.exists() else None)
-
-
-def read_policy_config(cfg_path: Path | None) -> dict:
-    from .runfiles import RunFileError, read_json
-
-    if cfg_path is None:
-        return {}
-    try:
-        cfg = read_json(cfg_path, "policy configuration")
-    except RunFileError as e:
-        raise AgentError(str(e)) from None
-    if not isinstance(cfg, dict):
-        raise AgentError(f"corrupt policy configuration {cfg_path}: not a JSON object")
-    return cfg
-
-
 class PolicyController(Controller):
     """An SB3 model as an obs -> action controller (deterministic, VecNormalize stats applied).
 
@@ -485,6 +442,9 @@ class PolicyController(Controller):
         self._stack = None
         self.action_param = self.config.get("action_param", "affine") or "affine"
         self.residual_span = self.config.get("residual_span")  # None (older runs): RESIDUAL_SPAN
+        hp = self.config.get("hyperparams")
+        self.observe_base = bool(split_hyperparams(hp, self.config.get("algo"))[1].get("observe_base")) \
+            if isinstance(hp, dict) else False  # the residual's base action is part of the observation
         self._amap = None
 
     def _load_safe(self):
@@ -528,6 +488,8 @@ class PolicyController(Controller):
         mo, ma = self.model.observation_space.shape, self.model.action_space.shape
         if self.frame_stack > 1:
             mo = (mo[0] // self.frame_stack,)
+        if self.observe_base:
+            mo = (mo[0] - int(ma[0]),)
         u = env_config(env)
         if ma != (a_dim,) or mo != osp.shape:
             trained = self.config.get("env_kwargs", {})
@@ -549,6 +511,11 @@ class PolicyController(Controller):
 
     def __call__(self, obs):
         raw = np.asarray(obs, dtype=np.float32)
+        if self.observe_base:
+            if self._amap is None:
+                raise AgentError("call check_env(env) before using a residual policy (it binds the base law)")
+            base = self._amap.base_action(raw)
+            return self._amap.apply(self.agent_output(np.concatenate([raw, base], axis=-1)), base)
         act = self.agent_output(raw)
         if self._amap is None:
             if self.action_param.startswith("residual:"):

@@ -487,3 +487,41 @@ def test_safe_loading_other_algorithms(algo, tmp_path):
     obs = np.random.default_rng(2).standard_normal((32, 6)).astype(np.float32)
     np.testing.assert_array_equal(pol.agent_output(obs), model.predict(obs, deterministic=True)[0])
     assert np.ptp(pol.agent_output(obs)) > 0
+
+
+def test_residual_that_observes_its_base_action(tmp_path, capsys):
+    """``ResidualAction: {base: lqg, observe_base: true}`` (sensors track): the agent sees the
+    observation then lqg's action; train.py trains with it, and the loaded policy (evaluate.py)
+    rebuilds the same augmented observation: its environment actions equal those of the training
+    wrapper fed the same agent outputs."""
+    import gymnasium as gym
+
+    from agents.sb3 import load_policy
+    from torsioride_env import wrappers as w
+
+    yml = tmp_path / "ob.yml"
+    yml.write_text(TINY.replace("env_kwargs: {obs_mode: state, episode_s: 1.0}", "env_kwargs: {episode_s: 1.0}")
+                   .replace("train.py:", "  env_wrapper:\n    - torsioride_env.wrappers.ResidualAction: "
+                            "{base: lqg, span: 0.25, observe_base: true}\ntrain.py:"))
+    out = tmp_path / "run"
+    rc, so, _ = train("--hyperparams", yml, "--out", out, "--axle", "front", *FAST, capsys=capsys)
+    assert rc == 0 and "residual over lqg" in so
+    cfg = json.loads((out / "config.json").read_text())
+    env = gym.make("TorsioRide-v0", axle="front", episode_s=1.0)
+    assert cfg["spaces"]["observation_space"]["shape"] == [env.observation_space.shape[0] + 2]
+    pol = load_policy(str(out), "front", "unloaded")
+    ref = w.ResidualAction(gym.make("TorsioRide-v0", axle="front", episode_s=1.0), base="lqg", span=0.25,
+                           observe_base=True)
+    pol.check_env(env)
+    pol.reset()
+    obs, _ = env.reset(seed=4)
+    aug, _ = ref.reset(seed=4)
+    assert aug.shape == (obs.shape[0] + 2,)
+    np.testing.assert_array_equal(aug[:-2], obs)
+    for _ in range(30):
+        a = pol(obs)
+        u = pol.agent_output(aug)  # the same network on the wrapper's augmented observation
+        np.testing.assert_allclose(ref.action(u), a, atol=1e-6)
+        obs, *_ = env.step(a)
+        aug, *_ = ref.step(u)
+        np.testing.assert_allclose(aug[:-2], obs, atol=1e-6)

@@ -221,13 +221,13 @@ def test_residual_tells_an_estimator_fed_law_the_damping_applied():
 def test_pretrained_variants_resolve_to_their_folders(tmp_path, monkeypatch):
     """``pretrained`` is agents/pretrained/AXLE_LOAD, ``pretrained:VARIANT`` AXLE_LOAD_VARIANT; a
     missing one is one line naming what is shipped."""
-    from agents import sb3
+    from agents import policy_paths, sb3
 
     for name in ("both_unloaded", "both_unloaded_oracle"):
         (tmp_path / name).mkdir()
         (tmp_path / name / "best_model.zip").write_bytes(b"x")
         (tmp_path / name / "config.json").write_text("{}")
-    monkeypatch.setattr(sb3, "PRETRAINED_DIR", tmp_path)
+    monkeypatch.setattr(policy_paths, "PRETRAINED_DIR", tmp_path)
     assert sb3.resolve_policy_path("pretrained", "both", "unloaded")[0] == tmp_path / "both_unloaded" / "best_model.zip"
     assert sb3.resolve_policy_path("pretrained:oracle", "both", "unloaded")[0].parent.name == "both_unloaded_oracle"
     with pytest.raises(sb3.AgentError, match="shipped: both_unloaded, both_unloaded_oracle"):

@@ -19,7 +19,10 @@ observation are unchanged.  Wrapped and unwrapped runs are the same physics.
   ``law.applied(action)`` if it has one, so that an estimator-fed law predicts with the damping
   actually applied).  u = 0 is the base law itself; ``span`` (default
   :data:`RESIDUAL_SPAN` = 0.5) sets the authority: u = +-1 multiplies or divides the base
-  damping by ``hi ** span`` (10 ** 0.5 ~ 3.16 with the default range).
+  damping by ``hi ** span`` (10 ** 0.5 ~ 3.16 with the default range).  ``observe_base=True``
+  appends the base action (the environment action the law commands for this observation,
+  [-1, 1] per link) to the observation the agent sees: a residual policy then knows what it is
+  correcting, which the law's internal state (e.g. the Kalman filter of ``lqg``) hides from it.
 
 The base law of a residual
 --------------------------
@@ -142,6 +145,14 @@ def _tell_law(law, action) -> None:
         applied(action)
 
 
+def with_base_action_space(obs_space, action_space) -> gym.spaces.Box:
+    """The observation space of a residual that shows its base law's action: the observation, then
+    the base action (environment action units, [-1, 1] per link), float32."""
+    lo = np.concatenate([np.asarray(obs_space.low, np.float32).ravel(), np.asarray(action_space.low, np.float32).ravel()])
+    hi = np.concatenate([np.asarray(obs_space.high, np.float32).ravel(), np.asarray(action_space.high, np.float32).ravel()])
+    return gym.spaces.Box(lo, hi, dtype=np.float32)
+
+
 def _reset_law(law) -> None:
     reset = getattr(law, "reset", None)
     if callable(reset):
@@ -165,30 +176,32 @@ class ResidualAction(gym.ActionWrapper):
 
     ``base``: a callable law ``obs -> env action`` or a string (built-in controller name or
     ``"module:factory"``); ``span`` > 0: the authority (u = +-1 scales the base damping by
-    ``ct_range[1] ** +-span``)."""
+    ``ct_range[1] ** +-span``); ``observe_base``: append the base action to the observation."""
 
-    def __init__(self, env: gym.Env, base="clipped_lqr", span: float = RESIDUAL_SPAN):
+    def __init__(self, env: gym.Env, base="clipped_lqr", span: float = RESIDUAL_SPAN, observe_base: bool = False):
         super().__init__(env)
         self.ct_range = _ct_range(env)
         self.span = _check_span(span)
         self.base_spec = base if isinstance(base, str) else getattr(base, "name", repr(base))
         self.base = resolve_base(base, env)
+        self.observe_base = bool(observe_base)
+        if self.observe_base:
+            self.observation_space = with_base_action_space(env.observation_space, env.action_space)
         self.base_action = None  # the law's action on the latest observation (computed once per observation)
 
     @blas_limited
     def _observe(self, obs):
         self.base_action = np.asarray(self.base(obs), np.float32)
+        return np.concatenate([obs, self.base_action], axis=-1).astype(np.float32) if self.observe_base else obs
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
         _reset_law(self.base)
-        self._observe(obs)
-        return obs, info
+        return self._observe(obs), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = super().step(action)
-        self._observe(obs)
-        return obs, reward, terminated, truncated, info
+        return self._observe(obs), reward, terminated, truncated, info
 
     def action(self, action):
         if self.base_action is None:
@@ -214,29 +227,36 @@ class VectorResidualAction(VectorActionWrapper):
     """:class:`ResidualAction` for a vector env: the base law acts on the batch of observations;
     any reset (explicit, or a vehicle's autoreset) resets the law (module docstring)."""
 
-    def __init__(self, env, base="clipped_lqr", span: float = RESIDUAL_SPAN):
+    def __init__(self, env, base="clipped_lqr", span: float = RESIDUAL_SPAN, observe_base: bool = False):
         super().__init__(env)
         self.ct_range = _ct_range(env)
         self.span = _check_span(span)
         self.base_spec = base if isinstance(base, str) else getattr(base, "name", repr(base))
         self.base = resolve_base(base, env)
+        self.observe_base = bool(observe_base)
+        if self.observe_base:
+            self.single_observation_space = with_base_action_space(env.single_observation_space,
+                                                                   env.single_action_space)
+            self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, env.num_envs)
         self.base_action = None  # the law's actions on the latest observations (N, n_links)
         self._ended = np.zeros(env.num_envs, dtype=bool)
+
+    def _observe(self, obs):
+        self.base_action = np.asarray(self.base(obs), np.float32)
+        return np.concatenate([obs, self.base_action], axis=-1).astype(np.float32) if self.observe_base else obs
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
         _reset_law(self.base)
-        self.base_action = np.asarray(self.base(obs), np.float32)
         self._ended[:] = False
-        return obs, info
+        return self._observe(obs), info
 
     def step(self, actions):
         obs, reward, terminated, truncated, info = self.env.step(self.actions(actions))
         if self._ended.any():  # next-step autoreset: those vehicles started new episodes in this step
             _reset_law(self.base)
         self._ended = np.asarray(terminated, bool) | np.asarray(truncated, bool)
-        self.base_action = np.asarray(self.base(obs), np.float32)
-        return obs, reward, terminated, truncated, info
+        return self._observe(obs), reward, terminated, truncated, info
 
     def actions(self, actions):
         if self.base_action is None:

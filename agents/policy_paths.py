@@ -1,0 +1,58 @@
+"""Where a ``--policy`` lives: run folders, model archives and the shipped agents (agents/pretrained)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .errors import AgentError
+
+PRETRAINED_DIR = Path(__file__).parent / "pretrained"
+
+
+def _find_vecnormalize(folder: Path, stem: str) -> Path | None:
+    prefix = "best_" if stem == "best_model" else ""
+    for name in (f"{prefix}vecnormalize.json", "vecnormalize.json", f"{prefix}vecnormalize.pkl", "vecnormalize.pkl"):
+        if (folder / name).exists():
+            return folder / name
+    return None
+
+
+def resolve_policy_path(path: str, axle: str, load: str) -> tuple[Path, Path | None, Path | None]:
+    """(model.zip, normalisation file or None, config.json or None) of ``--policy PATH|pretrained[:VARIANT]``
+    (``pretrained``: agents/pretrained/AXLE_LOAD; ``pretrained:VARIANT``: AXLE_LOAD_VARIANT)."""
+    if path == "pretrained" or path.startswith("pretrained:"):
+        variant = path.partition(":")[2]
+        p = PRETRAINED_DIR / (f"{axle}_{load}" + (f"_{variant}" if variant else ""))
+        if not p.exists():
+            have = sorted(q.name for q in PRETRAINED_DIR.iterdir() if q.is_dir())
+            raise AgentError(f"no pretrained agent {path!r} for axle={axle!r}, load={load!r} (expected {p}; "
+                             f"shipped: {', '.join(have)})")
+    else:
+        p = Path(path)
+    if p.is_dir():
+        for stem in ("best_model", "model"):
+            if (p / f"{stem}.zip").exists():
+                zp = p / f"{stem}.zip"
+                break
+        else:
+            raise AgentError(f"policy folder {p} has no model.zip or best_model.zip")
+    else:
+        zp = p if p.suffix == ".zip" or p.exists() else p.with_suffix(".zip")
+        if not zp.exists():
+            raise AgentError(f"policy file not found: {path}")
+    cfg = zp.parent / "config.json"
+    return zp, _find_vecnormalize(zp.parent, zp.stem), (cfg if cfg.exists() else None)
+
+
+def read_policy_config(cfg_path: Path | None) -> dict:
+    from .runfiles import RunFileError, read_json
+
+    if cfg_path is None:
+        return {}
+    try:
+        cfg = read_json(cfg_path, "policy configuration")
+    except RunFileError as e:
+        raise AgentError(str(e)) from None
+    if not isinstance(cfg, dict):
+        raise AgentError(f"corrupt policy configuration {cfg_path}: not a JSON object")
+    return cfg
