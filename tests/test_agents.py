@@ -59,6 +59,10 @@ def test_train_smoke_end_to_end(smoke_run):
     res = json.loads((out / "final_eval.json").read_text())["controllers"]
     assert set(res) == {"passive", "policy"}
     assert "A(8)" in p.stdout and "policy" in p.stdout and "passive" in p.stdout
+    # what it trains, in one line, and the warning that 2000 steps take no gradient step
+    assert "training SAC for 2000 steps (8 vehicles)" in p.stdout and "track sensors" in p.stdout
+    assert "action residual over lqg" in p.stdout and "recipe " in p.stdout
+    assert "below learning_starts = 10000" in p.stderr
 
 
 def test_train_resume(smoke_run, tmp_path):

@@ -40,7 +40,8 @@ def test_wheel_contents(wheel):
     shipped = {p.relative_to(ROOT).as_posix() for p in pre.rglob("*") if p.is_file()}
     assert len(shipped) >= 17 and shipped <= names, sorted(shipped - names)
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
-    assert {"torsioride_env/data/unloaded.toml", "agents/hyperparams/sac.yml"} <= names
+    assert {"torsioride_env/data/unloaded.toml", "agents/hyperparams/sac.yml", "agents/hyperparams/ppo_twin.yml",
+            "agents/hyperparams/oracle/sac_clipped_start.yml"} <= names  # every recipe, the oracle ones too
     ep = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(ep).decode()
     assert "torsioride-train = agents.train_cli:main" in text

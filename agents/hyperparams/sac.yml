@@ -22,7 +22,7 @@
 #   ActorStepSize scale        actor (and entropy-coefficient) learning rate = 0.1 x the critic's.
 # The wrapper tells lqg the damping really applied, so its Kalman filter predicts with it.
 TorsioRide-v0: &recipe
-  n_timesteps: !!float 1.6e5
+  n_timesteps: !!float 7e4  # the actor moves from 40k; its best validation checkpoints came at 60k-70k (docs/agents.md)
   policy: 'MlpPolicy'
   n_envs: 8
   normalize: {norm_obs: true, norm_reward: false}
@@ -51,4 +51,4 @@ TorsioRide-Rear-v0: *recipe
 # it takes the same settings from its --eval-freq / --eval-episodes flags)
 train.py:
   eval_freq: 10000
-  n_eval_episodes: 16
+  n_eval_episodes: 8
