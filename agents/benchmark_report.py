@@ -74,7 +74,7 @@ def track_of(rec: dict) -> str:
     if "action" in desc:
         return "any"
     mode = rec.get("obs_mode") or desc.get("obs_mode")
-    return {"state": "state (oracle)", "sensors": "sensors", None: "any"}.get(mode, str(mode))
+    return {"state": "state (oracle)", "sensors": "sensors", "bound": "non-causal", None: "any"}.get(mode, str(mode))
 
 
 def title(d: dict) -> str:
@@ -223,7 +223,9 @@ def figure(docs: list[dict], path) -> None:
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_xticks(x, [r["name"] for r in rs], rotation=60, ha="right", fontsize=8)
         ax.set_ylabel("A(8) change vs passive, %")
-        ax.set_title(title(d), fontsize=7)
+        c = d.get("config", {})
+        ax.set_title(f"axle {c.get('axle', '?')}, {c.get('load', '?')}, track {c.get('obs') or c.get('obs_mode') or '?'}, "
+                     f"{len(c.get('terrain_seeds') or c.get('seeds') or [])} terrains", fontsize=8)
         ax.grid(True, axis="y", alpha=0.3)
     fig.suptitle("TorsioRide benchmark: change of A(8) against passive, paired 95 % CI "
                  "(green: beats, red: worse, hatched: tie)", fontsize=8)

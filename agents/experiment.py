@@ -327,9 +327,9 @@ class ExperimentManager:
             self.write_config()
             print(self.describe_training(), flush=True)
             starts = self.config["hyperparams"].get("learning_starts")
-            if starts is not None and self.learn_steps < int(starts):
-                print(f"warning: {self.learn_steps} steps are below learning_starts = {int(starts)}: the agent takes no "
-                      f"gradient step and stays at its initial policy", file=sys.stderr, flush=True)
+            if starts is not None and self.steps0 + self.learn_steps < int(starts):
+                print(f"warning: {self.steps0 + self.learn_steps} steps in all are below learning_starts = {int(starts)}: "
+                      f"the agent takes no gradient step and stays at its initial policy", file=sys.stderr, flush=True)
             self.model.learn(total_timesteps=self.learn_steps, callback=self.callbacks, tb_log_name=self.config["algo"],
                              progress_bar=self.opts.progress_bar, reset_num_timesteps=not self.opts.resume)
             self.saving = True

@@ -555,7 +555,9 @@ def load_policy(path: str, axle: str, load: str, trust_pickle: bool = False) -> 
                 break
         else:
             if path == "pretrained" or path.startswith("pretrained:"):
-                raise RunFileError(f"{PRETRAINED_DIR / MANIFEST} is missing: the shipped agents cannot be verified")
+                from . import policy_paths
+
+                raise RunFileError(f"{policy_paths.PRETRAINED_DIR / MANIFEST} is missing: the shipped agents cannot be verified")
     except RunFileError as e:
         raise AgentError(str(e)) from None
     return PolicyController(zp, vn, read_policy_config(cfg), trust_pickle=trust_pickle)

@@ -185,11 +185,11 @@ def test_safe_loading_gives_identical_actions():
 
 
 def test_manifest_verified(tmp_path, monkeypatch):
-    from agents import sb3
+    from agents import policy_paths, sb3
     from agents.runfiles import MANIFEST
 
     pre = copy_run(sb3.PRETRAINED_DIR, tmp_path / "pre")
-    monkeypatch.setattr(sb3, "PRETRAINED_DIR", pre)
+    monkeypatch.setattr(policy_paths, "PRETRAINED_DIR", pre)
     sb3.load_policy("pretrained", "front", "unloaded")  # intact copy: verified and loaded
     cfg = pre / "front_unloaded" / "config.json"
     cfg.write_text(cfg.read_text() + " ")
@@ -446,8 +446,8 @@ def test_full_disk_while_saving(tiny_yml, tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(runfiles.tempfile, "mkstemp", mkstemp)
     run = tmp_path / "run"
-    rc, out, err = train("--hyperparams", tiny_yml, "--out", run, "--timesteps", 60, *FAST, capsys=capsys)
-    assert rc == 2
+    rc, out, err = train("--hyperparams", tiny_yml, "--out", run, "--timesteps", 120, *FAST, capsys=capsys)
+    assert rc == 2  # (120 steps: above the recipe's learning_starts, so no warning line beside the error)
     line = one_error_line(err)
     assert "model.zip" in line and "disk is full" in line
     assert not (run / "model.zip").exists() and not list(run.glob(".*tmp"))
