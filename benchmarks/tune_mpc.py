@@ -18,10 +18,11 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 from agents.controllers import make_controller
 from agents.evaluation import make_vec_env, run_episodes, summarise
-from agents.mpc import HORIZON, SemiActiveMPC
+from agents.mpc import HORIZON, HORIZONS, SemiActiveMPC
 
 
 def main(argv=None) -> int:
@@ -53,15 +54,16 @@ def main(argv=None) -> int:
             finally:
                 venv.close()
             best = min(sorted(rows), key=lambda n: (round(rows[n], 6), n))
-            print(f"{axle}, {track} ({a.load}, seeds {seeds[0]}-{seeds[-1]}): {law} A8 {ref:.4f}; shipped horizon "
-                  f"{HORIZON}; best {best} ({time.time() - t0:.0f} s)")
-            for n, v in rows.items():
-                print(f"  N {n}  A8 {v:.4f}  ({100 * (v / ref - 1):+.3f} % vs {law})" + ("  <- best" if n == best else ""))
-            out[f"{axle}/{track}"] = {"law": law, "law_A8": ref, "A8": {str(n): v for n, v in rows.items()}, "best": best}
-            sys.stdout.flush()
+            shipped = HORIZONS.get((axle, track), HORIZON)
+            lines = [f"{axle}, {track} ({a.load}, seeds {seeds[0]}-{seeds[-1]}): {law} A8 {ref:.4f}; shipped horizon "
+                     f"{shipped}; best {best} ({time.time() - t0:.0f} s)"]
+            lines += [f"  N {n}  A8 {v:.4f}  ({100 * (v / ref - 1):+.3f} % vs {law})" + ("  <- best" * (n == best))
+                      for n, v in rows.items()]
+            print("\n".join(lines), flush=True)
+            out[f"{axle}/{track}"] = {"law": law, "law_A8": ref, "A8": {str(n): v for n, v in rows.items()}, "best": best,
+                                      "shipped": shipped}
     if a.json:
-        with open(a.json, "w") as fh:
-            json.dump(out, fh, indent=1)
+        Path(a.json).write_text(json.dumps(out, indent=1))
     return 0
 
 
