@@ -160,6 +160,31 @@ def _reset_law(law) -> None:
 
 
 # ---------------------------------------------------------------- single environment
+class _Residual:
+    """What :class:`ResidualAction` and :class:`VectorResidualAction` share: the base law, the
+    authority, and the base action computed once per observation (appended with ``observe_base``)."""
+
+    def _setup(self, env, base, span, observe_base) -> None:
+        self.ct_range = _ct_range(env)
+        self.span = _check_span(span)
+        self.base_spec = base if isinstance(base, str) else getattr(base, "name", repr(base))
+        self.base = resolve_base(base, env)
+        self.observe_base = bool(observe_base)
+        self.base_action = None  # the law's action(s) on the latest observation(s)
+
+    @blas_limited
+    def _observe(self, obs):
+        self.base_action = np.asarray(self.base(obs), np.float32)
+        return np.concatenate([obs, self.base_action], axis=-1).astype(np.float32) if self.observe_base else obs
+
+    def _residual(self, u):
+        if self.base_action is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        a = residual_action(u, self.base_action, self.ct_range, self.span)
+        _tell_law(self.base, a)  # idempotent: the law's last command is replaced, not appended
+        return a
+
+
 class LogRatioAction(gym.ActionWrapper):
     """Agent action u in [-1, 1]: log of the damping ratio (see the module docstring)."""
 
@@ -171,7 +196,7 @@ class LogRatioAction(gym.ActionWrapper):
         return log_ratio_action(action, self.ct_range)
 
 
-class ResidualAction(gym.ActionWrapper):
+class ResidualAction(_Residual, gym.ActionWrapper):
     """Agent action u in [-1, 1]: log-space correction of a base law's damping (module docstring).
 
     ``base``: a callable law ``obs -> env action`` or a string (built-in controller name or
@@ -180,19 +205,9 @@ class ResidualAction(gym.ActionWrapper):
 
     def __init__(self, env: gym.Env, base="clipped_lqr", span: float = RESIDUAL_SPAN, observe_base: bool = False):
         super().__init__(env)
-        self.ct_range = _ct_range(env)
-        self.span = _check_span(span)
-        self.base_spec = base if isinstance(base, str) else getattr(base, "name", repr(base))
-        self.base = resolve_base(base, env)
-        self.observe_base = bool(observe_base)
+        self._setup(env, base, span, observe_base)
         if self.observe_base:
             self.observation_space = with_base_action_space(env.observation_space, env.action_space)
-        self.base_action = None  # the law's action on the latest observation (computed once per observation)
-
-    @blas_limited
-    def _observe(self, obs):
-        self.base_action = np.asarray(self.base(obs), np.float32)
-        return np.concatenate([obs, self.base_action], axis=-1).astype(np.float32) if self.observe_base else obs
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -204,11 +219,7 @@ class ResidualAction(gym.ActionWrapper):
         return self._observe(obs), reward, terminated, truncated, info
 
     def action(self, action):
-        if self.base_action is None:
-            raise gym.error.ResetNeeded("call reset() before step()")
-        a = residual_action(action, self.base_action, self.ct_range, self.span)
-        _tell_law(self.base, a)  # idempotent: the law's last command is replaced, not appended
-        return a
+        return self._residual(action)
 
 
 # ---------------------------------------------------------------- native vector environment
@@ -223,27 +234,18 @@ class VectorLogRatioAction(VectorActionWrapper):
         return log_ratio_action(actions, self.ct_range)
 
 
-class VectorResidualAction(VectorActionWrapper):
+class VectorResidualAction(_Residual, VectorActionWrapper):
     """:class:`ResidualAction` for a vector env: the base law acts on the batch of observations;
     any reset (explicit, or a vehicle's autoreset) resets the law (module docstring)."""
 
     def __init__(self, env, base="clipped_lqr", span: float = RESIDUAL_SPAN, observe_base: bool = False):
         super().__init__(env)
-        self.ct_range = _ct_range(env)
-        self.span = _check_span(span)
-        self.base_spec = base if isinstance(base, str) else getattr(base, "name", repr(base))
-        self.base = resolve_base(base, env)
-        self.observe_base = bool(observe_base)
+        self._setup(env, base, span, observe_base)
         if self.observe_base:
             self.single_observation_space = with_base_action_space(env.single_observation_space,
                                                                    env.single_action_space)
             self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, env.num_envs)
-        self.base_action = None  # the law's actions on the latest observations (N, n_links)
         self._ended = np.zeros(env.num_envs, dtype=bool)
-
-    def _observe(self, obs):
-        self.base_action = np.asarray(self.base(obs), np.float32)
-        return np.concatenate([obs, self.base_action], axis=-1).astype(np.float32) if self.observe_base else obs
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -259,11 +261,7 @@ class VectorResidualAction(VectorActionWrapper):
         return self._observe(obs), reward, terminated, truncated, info
 
     def actions(self, actions):
-        if self.base_action is None:
-            raise gym.error.ResetNeeded("call reset() before step()")
-        a = residual_action(actions, self.base_action, self.ct_range, self.span)
-        _tell_law(self.base, a)
-        return a
+        return self._residual(actions)
 
 
 LogRatioAction.vector_wrapper = VectorLogRatioAction
