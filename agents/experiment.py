@@ -79,6 +79,8 @@ class TrainOptions:
     #: (then only its label in config.json); ``origin``: where they came from (study, trial), kept
     hyperparams_dict: dict | None = None
     origin: dict | None = None
+    #: domain randomisation of the training vehicles (torsioride_env.randomize, default ranges)
+    randomize: bool = False
 
 
 # ----------------------------------------------------------------------------- callbacks
@@ -198,6 +200,12 @@ class ExperimentManager:
         self.config = {"algo": o.algo, "axle": o.axle, "load": o.load, "env_id": ENV_ID, "env_kwargs": env_kwargs,
                        "hyperparams": hp_raw, "hyperparams_file": hp_file, "seed": o.seed, "format": FORMAT,
                        "history": [], **({"origin": o.origin} if o.origin else {})}
+        if o.randomize:  # the ranges in force, recorded (a resumed run keeps them)
+            from dataclasses import asdict
+
+            from torsioride_env.randomize import RandomizationRanges
+
+            self.config["randomize"] = asdict(RandomizationRanges())
         self._settings(run, timesteps)
         self.progress = {"num_timesteps": 0, "n_updates": 0, "episode_num": 0, "target_timesteps": timesteps,
                          "best_mean_reward": -np.inf, "complete": False}
@@ -259,7 +267,8 @@ class ExperimentManager:
         kw = {"action_param": c["action_param"], "residual_span": span, "observe_base": bool(run.get("observe_base"))}
         seed = c["seed"] + 7919 * len(c["history"])  # a resumed run draws new training terrains
         self.train_env = make_sb3_vec_env(c["env_kwargs"], c["n_envs"], "train", seed=seed,
-                                          twin=bool(run.get("twin_reward")), **kw)  # the twin: training only
+                                          twin=bool(run.get("twin_reward")), randomize=c.get("randomize"),
+                                          **kw)  # the twin and the randomisation: training only
         self.eval_env = make_sb3_vec_env(c["env_kwargs"], c["n_eval_episodes"], "fixed", seed_base=VALID_SEED_BASE, **kw)
         norm_kw = run.get("normalize") or {}
         gamma = float(c["hyperparams"].get("gamma", 0.99))
@@ -346,12 +355,15 @@ class ExperimentManager:
         kw = c["env_kwargs"]
         track = kw.get("obs_mode", "sensors")
         ap = c.get("action_param") or "affine"
-        twin = bool(split_hyperparams(c["hyperparams"], c["algo"])[1].get("twin_reward"))
+        _, run = split_hyperparams(c["hyperparams"], c["algo"])
+        twin, obs_base = bool(run.get("twin_reward")), bool(run.get("observe_base"))
         act = (f"residual over {ap.split(':', 1)[1]} (span {c.get('residual_span') or 0.5})" if ap.startswith("residual:")
                else {"log_ratio": "log damping ratio, from scratch", "affine": "damping, from scratch"}.get(ap, ap))
         return (f"training {c['algo'].upper()} for {self.learn_steps} steps ({c['n_envs']} vehicles) into {self.out}: "
                 f"axle {c['axle']}, {c['load']}, track {track}{' (oracle)' if track == 'state' else ''}, "
-                f"action {act}{', passive-twin reward' if twin else ''}, recipe {c.get('hyperparams_file') or 'default'}")
+                f"action {act}{', observing its action' if obs_base else ''}{', passive-twin reward' if twin else ''}"
+                f"{', randomised vehicles (validation: nominal)' if c.get('randomize') else ''}, "
+                f"recipe {c.get('hyperparams_file') or 'default'}")
 
     def write_progress(self, complete: bool) -> None:
         p = self.progress

@@ -110,7 +110,7 @@ def run_many(args, argv: list[str], prog: str, pinned=lambda fn: fn()) -> int:
     folders = run_folders(args, seeds, trial)
     if args.jobs > 1 and len(seeds) > 1:
         return run_parallel(argv, seeds, folders, args.jobs, prog)
-    from .experiment import run
+    from .train_cli import run_one
 
     for i, (seed, out) in enumerate(zip(seeds, folders)):
         args.seed, args.out = seed, str(out)
@@ -125,7 +125,7 @@ def run_many(args, argv: list[str], prog: str, pinned=lambda fn: fn()) -> int:
                                        origin={"study": trial["study"], "trial": trial["number"]})
         if len(seeds) > 1:
             print(f"== seed {seed} ({i + 1} of {len(seeds)}): {out}", flush=True)
-        rc = pinned(lambda: run(opts, prog))
+        rc = pinned(lambda: run_one(opts, prog))
         if rc:
             return rc
     if len(seeds) > 1:

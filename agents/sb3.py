@@ -302,9 +302,10 @@ class ActionMap:
 # ----------------------------------------------------------------------------- environments
 def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 0, seed_base: int = 0,
                      monitor: bool = True, action_param: str = "affine", residual_span: float | None = None,
-                     twin: bool = False, observe_base: bool = False):
+                     twin: bool = False, observe_base: bool = False, randomize: dict | None = None):
     """The run's VecEnv: the public helper :func:`torsioride_env.sb3.make_vec_env` (native vector
-    env, the vector mirror of the run's action wrapper, SB3 adapter, VecMonitor)."""
+    env, the vector mirror of the run's action wrapper, SB3 adapter, VecMonitor); ``randomize``
+    (the ranges of :class:`torsioride_env.randomize.RandomizationRanges`): randomised vehicles."""
     from torsioride_env.sb3 import make_vec_env
 
     from .recipes import RecipeError, action_wrappers
@@ -313,8 +314,10 @@ def make_sb3_vec_env(env_kwargs: dict, n_envs: int, seed_mode: str, seed: int = 
         wrappers = action_wrappers(action_param, residual_span, twin, observe_base)
     except RecipeError as e:
         raise AgentError(str(e)) from None
+    if randomize is not None and twin:
+        raise AgentError("the passive-twin reward needs the twin's vehicle: it cannot be combined with --randomize")
     return make_vec_env(ENV_ID, n_envs, seed=seed, wrapper_class=wrappers, seed_mode=seed_mode, seed_base=seed_base,
-                        monitor=monitor, **env_kwargs)
+                        monitor=monitor, randomize=randomize, **env_kwargs)
 
 
 # ----------------------------------------------------------------------------- models from config.json
@@ -542,9 +545,14 @@ class PolicyController(Controller):
 def load_policy(path: str, axle: str, load: str, trust_pickle: bool = False) -> PolicyController:
     """``--policy PATH|pretrained`` as a controller; files listed in a ``SHA256SUMS`` of the policy's
     folder or of its parent (``agents/pretrained/SHA256SUMS``) are verified before anything is read."""
+    from .policy_paths import linear_policy_file
     from .runfiles import MANIFEST, RunFileError, check_regular, verify_manifest
 
-    zp, vn, cfg = resolve_policy_path(path, axle, load)
+    lin = linear_policy_file(path, axle, load)
+    if lin is not None:  # an evolution-strategies policy (agents/es.py): JSON only
+        zp, vn, cfg = lin, None, (lin.parent / "config.json" if (lin.parent / "config.json").is_file() else None)
+    else:
+        zp, vn, cfg = resolve_policy_path(path, axle, load)
     files = [f for f in (zp, vn, cfg) if f is not None]
     try:
         for f in files:
@@ -560,4 +568,8 @@ def load_policy(path: str, axle: str, load: str, trust_pickle: bool = False) -> 
                 raise RunFileError(f"{policy_paths.PRETRAINED_DIR / MANIFEST} is missing: the shipped agents cannot be verified")
     except RunFileError as e:
         raise AgentError(str(e)) from None
+    if lin is not None:
+        from .es import LinearPolicyController, load_linear_policy
+
+        return LinearPolicyController(load_linear_policy(lin), source=str(lin), config=read_policy_config(cfg))
     return PolicyController(zp, vn, read_policy_config(cfg), trust_pickle=trust_pickle)

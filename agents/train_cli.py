@@ -5,6 +5,7 @@
     torsioride-train --resume runs/sac_both_unloaded_s0                  # continue an interrupted run
     torsioride-train --resume runs/sac_both_unloaded_s0 --timesteps 100000  # train a finished one further
     torsioride-train --algo ppo --seeds 0-4 --jobs 2              # runs/ppo_both_unloaded_s0 ... _s4
+    torsioride-train --axle both --randomize --out runs/rand      # domain-randomised training vehicles
     torsioride-train --storage runs/tune/x.log --study-name x --trial-id best --seeds 0-4  # a tuned trial
 
 Ctrl-C (SIGINT) or SIGTERM stops after the current step and saves the run (atomically), exit
@@ -33,7 +34,8 @@ def parse_args(argv, prog: str = "torsioride-train"):
     p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0], allow_abbrev=False,
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 1)[1])
     p.add_argument("--axle", default=None, help="suspended axle(s): front, rear or both (default both)")
-    p.add_argument("--algo", default=None, help="sac (default), td3 or ppo")
+    p.add_argument("--algo", default=None, help="sac (default), td3, ppo, or es (evolution strategies over a linear "
+                                                "policy from scratch, agents/es.py)")
     p.add_argument("--load", default=None, help="unloaded (default) or loaded")
     p.add_argument("--speed-kmh", type=float, default=None, help="forward speed in km/h (default: the env's, 5)")
     p.add_argument("--timesteps", type=float, default=None,
@@ -55,6 +57,10 @@ def parse_args(argv, prog: str = "torsioride-train"):
     p.add_argument("--final-episodes", type=int, default=4, help="evaluation terrains of the final table")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (default 1: on 2 shared cores 1 thread is ~4x faster than 2); BLAS: 1")
+    p.add_argument("--randomize", action="store_true",
+                   help="domain randomisation of the training vehicles: per reset speed U[3, 12] km/h, load, roughness "
+                        "x[0.5, 2], +-15 %% parameters, damper lag 5-30 ms (torsioride_env.randomize); validation "
+                        "stays on the nominal vehicle")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--seeds", default=None, help="several run seeds (0-4, 0,3,7): one run folder each, OUT_sSEED")
     p.add_argument("--jobs", type=int, default=1, help="with --seeds: this many runs at once, in processes (default 1)")
@@ -97,6 +103,7 @@ def _options(args, argv):
             if v is not None and v != resume_cfg.get(k):
                 return None, f"--resume: the run was trained with {k}={resume_cfg.get(k)!r}, not {v!r}"
         given = [n for n, v in (("--hyperparams", args.hyperparams), ("--overwrite", args.overwrite or None),
+                                ("--randomize", args.randomize or None),
                                 ("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)) if v is not None]
         if given:
             return None, f"--resume keeps the run's hyperparameters, environment and files: no {', '.join(given)}"
@@ -109,8 +116,8 @@ def _options(args, argv):
         return None, f"unknown load {load!r}; choose from {', '.join(LOADS)}"
     from .sb3 import ALGOS
 
-    if algo not in ALGOS:
-        return None, f"unknown algorithm {algo!r}; choose from {', '.join(ALGOS)}"
+    if algo not in ALGOS + ("es",):
+        return None, f"unknown algorithm {algo!r}; choose from {', '.join(ALGOS + ('es',))}"
     out = Path(args.resume or args.out or Path("runs") / f"{algo}_{axle}_{load}_s{args.seed}")
     cmd = " ".join(shlex.quote(a) for a in [sys.executable, sys.argv[0], *argv])
     return TrainOptions(axle=axle, algo=algo, load=load, out=out, resume=bool(args.resume), overwrite=args.overwrite,
@@ -119,7 +126,8 @@ def _options(args, argv):
                         speed_kmh=args.speed_kmh, episode_s=args.episode_s, eval_freq=args.eval_freq,
                         eval_episodes=args.eval_episodes, final_episodes=args.final_episodes,
                         progress_bar=not args.no_progress, save_replay_buffer=args.save_replay_buffer,
-                        trust_pickle=args.trust_pickle, command=cmd, resume_cfg=resume_cfg), None
+                        trust_pickle=args.trust_pickle, command=cmd, resume_cfg=resume_cfg,
+                        randomize=args.randomize), None
 
 
 def check_writable(out: Path) -> str | None:
@@ -140,6 +148,17 @@ def pinned(fn, threads: int):
     torch.set_num_threads(threads)  # the networks are small: 1 thread on 2 shared cores
     with threadpool_limits(limits=1, user_api="blas"):
         return fn()
+
+
+def run_one(opts, prog: str) -> int:
+    """One training run of ``opts`` (the SB3 experiment, or ``--algo es``)."""
+    if opts.algo == "es":
+        from .es import main_train
+
+        return main_train(opts, prog)
+    from .experiment import run
+
+    return run(opts, prog)
 
 
 def main(argv=None, prog: str = "torsioride-train") -> int:
@@ -170,9 +189,8 @@ def main(argv=None, prog: str = "torsioride-train") -> int:
             from .multirun import run_many
 
             return run_many(args, argv, prog, lambda fn: pinned(fn, args.threads))
-        from .experiment import run
+        return pinned(lambda: run_one(opts, prog), args.threads)
 
-        return pinned(lambda: run(opts, prog), args.threads)
     except (AgentError, RunFileError) as e:
         return fail(str(e))
     except ValueError as e:  # bad environment kwargs (the env raises ValueError with the allowed values)

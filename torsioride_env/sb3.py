@@ -207,9 +207,11 @@ def _wrapper_list(wrapper_class, wrapper_kwargs) -> list:
 
 
 def make_vector_env(env_id: str = "TorsioRide-v0", n_envs: int = 1, wrapper_class=None, wrapper_kwargs=None,
-                    **env_kwargs):
+                    randomize=None, **env_kwargs):
     """The native Gymnasium vector env of ``env_id`` with the vector mirrors of ``wrapper_class``
-    (:func:`torsioride_env.wrappers.vector_mirror`), before the SB3 adapter."""
+    (:func:`torsioride_env.wrappers.vector_mirror`), before the SB3 adapter; ``randomize`` (None,
+    or the ranges of :class:`torsioride_env.randomize.RandomizationRanges`, ``{}``: the defaults):
+    domain-randomised vehicles (:class:`torsioride_env.randomize.RandomizedVectorEnv`) instead."""
     import gymnasium as gym
 
     import torsioride_env  # noqa: F401  (the registrations)
@@ -218,7 +220,12 @@ def make_vector_env(env_id: str = "TorsioRide-v0", n_envs: int = 1, wrapper_clas
     if int(n_envs) != n_envs or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
     # no max_episode_steps: the environment truncates itself at episode_s
-    venv = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **env_kwargs)
+    if randomize is None:
+        venv = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **env_kwargs)
+    else:
+        from .randomize import RandomizedVectorEnv
+
+        venv = RandomizedVectorEnv(int(n_envs), randomize, **{**gym.spec(env_id).kwargs, **env_kwargs})
     for cls, cls_kw in _wrapper_list(wrapper_class, wrapper_kwargs):
         venv = vector_mirror(cls)(venv, **cls_kw)
     return venv
@@ -226,7 +233,7 @@ def make_vector_env(env_id: str = "TorsioRide-v0", n_envs: int = 1, wrapper_clas
 
 def make_vec_env(env_id: str = "TorsioRide-v0", n_envs: int = 1, *, seed: int = 0, wrapper_class=None,
                  wrapper_kwargs=None, seed_mode: str = "train", seed_base: int = EVAL_SEED_BASE,
-                 monitor: bool = True, **env_kwargs) -> VecEnv:
+                 monitor: bool = True, randomize=None, **env_kwargs) -> VecEnv:
     """``n_envs`` vehicles of ``env_id`` (a registered TorsioRide id) as one SB3 VecEnv.
 
     * ``env_kwargs``: the environment's keyword arguments (``axle``, ``obs_mode``, ``episode_s``...,
@@ -238,10 +245,11 @@ def make_vec_env(env_id: str = "TorsioRide-v0", n_envs: int = 1, *, seed: int = 
       of seeds < TRAIN_SEED_LIMIT drawn from it); ``seed_mode="fixed"``: the k-th episode uses
       terrain ``seed_base + k``, from ``seed_base`` again at every reset (validation, evaluation).
     * ``monitor``: wrap in SB3's ``VecMonitor`` (episode returns and lengths in the infos and logs).
+    * ``randomize``: domain-randomised vehicles (:func:`make_vector_env`).
 
     Every VecEnv call runs with single-threaded BLAS (module docstring)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
-    venv = make_vector_env(env_id, n_envs, wrapper_class, wrapper_kwargs, **env_kwargs)
+    venv = make_vector_env(env_id, n_envs, wrapper_class, wrapper_kwargs, randomize=randomize, **env_kwargs)
     v = GymVectorToSB3(venv, seed_mode=seed_mode, seed=seed, seed_base=seed_base)
     return VecMonitor(v) if monitor else v

@@ -20,7 +20,8 @@
 #   ResidualAction span        u = +-1 scales the law's damping by 10 ** +-0.25 (default 0.5);
 #   ActorStepSize delay        10 000 critic-only gradient steps (40k env steps) before the actor moves;
 #   ActorStepSize scale        actor (and entropy-coefficient) learning rate = 0.1 x the critic's.
-# The wrapper tells lqg the damping really applied, so its Kalman filter predicts with it.
+# The wrapper tells lqg the damping really applied, so its Kalman filter predicts with it;
+# observe_base: the policy also sees lqg's action (the last observation entries).
 TorsioRide-v0: &recipe
   n_timesteps: !!float 7e4  # the actor moves from 40k; its best validation checkpoints came at 60k-70k (docs/agents.md)
   policy: 'MlpPolicy'
@@ -39,7 +40,7 @@ TorsioRide-v0: &recipe
   use_sde: False
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], qf=[256, 256]))"
   env_wrapper:  # residual over a classic law: agent output 0 = the law itself (torsioride_env.wrappers)
-    - torsioride_env.wrappers.ResidualAction: {base: lqg, span: 0.25}
+    - torsioride_env.wrappers.ResidualAction: {base: lqg, span: 0.25, observe_base: true}
   callback:
     - agents.callbacks.InitActorOutput: {zero_mean: true, log_std: -3}
     - agents.callbacks.ActorStepSize: {scale: 0.1, delay: 10000}
