@@ -1,4 +1,4 @@
-"""From-scratch agents by evolution strategies: a small linear policy on paired terrains (issue 13).
+"""From-scratch agents by evolution strategies: a small clipped linear policy on paired terrains (issue 13).
 
     python train.py --algo es --axle both                 # agents/hyperparams/es/es.yml, runs/es_both_unloaded_s0
     python train.py --algo es --axle rear --seeds 0-4 --jobs 2 --out runs/es_rear
@@ -19,12 +19,23 @@ first-order low-pass filters of the observation, ``y_t = y_{t-1} + alpha_k (o_t 
 that skyhook-type laws need, and a low-pass of a rate the displacement: the filters give a
 memoryless linear map the phase it needs under partial observation.  Normalised features
 ``n = (f - mu) / (s sqrt(F))`` (``mu``, ``s``: mean and std of ``f`` over a passive rollout on
-training terrains, fixed when training starts; F = d (K + 1)), then per suspended link
+training terrains, fixed when training starts; F = d (K + 1)).  Per suspended link i the policy
+requests a bar torque and the damper realises what it can (the clipped-optimal structure of
+Tseng & Hedrick, here with learned output-feedback gains instead of a model-based LQR):
 
-    z = b + W n,    Ct = Ct_nom * hi ** clip(z, 0, 1)  (z >= 0),   Ct_nom * lo ** (-clip(z, -1, 0))  (z < 0)
+    T_i / Ct_nom,i = 10 ** b_i r_i - kappa_i (W n)_i           (requested torque, in units of Ct_nom x rate)
+    Ct_i / Ct_nom,i = clip(10 ** b_i - kappa_i (W n)_i r_i / (r_i^2 + eps_i), lo, hi)
 
-the log-damping-ratio action of :class:`torsioride_env.wrappers.LogRatioAction` (``(lo, hi)`` the
-environment's ``ct_range``).  ``W = 0, b = 0`` is the passive suspension: training starts there.
+(the constant part 10 ** b_i r_i of the request is realised exactly, the feedback part
+``-kappa_i (W n)_i`` by its least-squares damping ``r_i / (r_i^2 + eps_i)``; a request the damper
+cannot give, against the motion or beyond its range, is clipped to Ct_min or Ct_max)
+with ``r_i`` the measured rate of link i's bar (the observation's ``bar_rate_link{i}``, rad/s / 0.5),
+``kappa_i`` its rms over the passive rollout, ``eps_i = (0.1 kappa_i)^2`` (the least-squares damping
+of a torque request stays bounded as the rate crosses zero) and ``(lo, hi)`` the environment's
+``ct_range``.  ``b`` alone is a constant damping (10 ** b times the nominal); ``W = 0, b = 0`` is the
+passive suspension: training starts there.  (A policy linear in the log damping, ``z = b + W n``,
+was measured first: it never got past the best constant damping, since a damping that is linear in
+the signals averages out; the product ``(W n) r`` above is what a semi-active law needs.)
 
 Training (:func:`train`): antithetic evolution strategies with common random numbers
 --------------------------------------------------------------------------------------
@@ -81,6 +92,8 @@ class LinearPolicy:
     scale: np.ndarray  # (F,) = std * sqrt(F)
     W: np.ndarray  # (links, F)
     b: np.ndarray  # (links,)
+    rates: tuple[int, ...] = ()  # observation entries of the links' bar rates r_i
+    rate_rms: np.ndarray = field(default_factory=lambda: np.zeros(0))  # kappa_i (observation units)
     info: dict = field(default_factory=dict)
 
     @property
@@ -97,15 +110,21 @@ class LinearPolicy:
     def with_theta(self, theta, **info) -> "LinearPolicy":
         a, F = self.W.shape
         th = np.asarray(theta, float)
-        return LinearPolicy(self.obs_names, self.inputs, self.taus, self.control_period, self.ct_range, self.mean, self.scale,
-                            th[:a * F].reshape(a, F).copy(), th[a * F:].copy(), {**self.info, **info})
+        return LinearPolicy(self.obs_names, self.inputs, self.taus, self.control_period, self.ct_range, self.mean,
+                            self.scale, th[:a * F].reshape(a, F).copy(), th[a * F:].copy(), self.rates, self.rate_rms,
+                            {**self.info, **info})
+
+    def action(self, f: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """Environment actions (N, links) of features ``f`` (N, F) and raw observations ``obs`` (N, d_obs)."""
+        return clipped_action((f - self.mean) / self.scale @ self.W.T, self.b, obs[:, list(self.rates)],
+                              self.rate_rms, self.ct_range)
 
     def to_dict(self) -> dict:
         return {"format": FORMAT, "obs_names": list(self.obs_names), "inputs": list(self.inputs),
                 "taus": list(self.taus),
                 "control_period": self.control_period, "ct_range": list(self.ct_range),
                 "mean": self.mean.tolist(), "scale": self.scale.tolist(), "W": self.W.tolist(), "b": self.b.tolist(),
-                "info": self.info}
+                "rates": list(self.rates), "rate_rms": self.rate_rms.tolist(), "info": self.info}
 
     @classmethod
     def from_dict(cls, d: dict) -> "LinearPolicy":
@@ -115,7 +134,8 @@ class LinearPolicy:
         try:
             p = cls(tuple(d["obs_names"]), tuple(int(i) for i in d["inputs"]), tuple(float(t) for t in d["taus"]), float(d["control_period"]),
                     tuple(float(v) for v in d["ct_range"]), np.asarray(d["mean"], float), np.asarray(d["scale"], float),
-                    np.asarray(d["W"], float), np.asarray(d["b"], float), dict(d.get("info", {})))
+                    np.asarray(d["W"], float), np.asarray(d["b"], float), tuple(int(i) for i in d["rates"]),
+                    np.asarray(d["rate_rms"], float), dict(d.get("info", {})))
         except (KeyError, TypeError, ValueError) as e:
             raise AgentError(f"corrupt linear policy: {e}") from None
         F = p.n_features
@@ -123,7 +143,8 @@ class LinearPolicy:
             raise AgentError("corrupt linear policy: its inputs are not entries of its observation")
         if p.mean.shape != (F,) or p.scale.shape != (F,) or p.W.ndim != 2 or p.W.shape[1] != F \
                 or p.b.shape != (p.W.shape[0],) or not all(np.isfinite(x).all() for x in (p.mean, p.scale, p.W, p.b)) \
-                or not (p.scale > 0).all():
+                or not (p.scale > 0).all() or len(p.rates) != p.W.shape[0] or p.rate_rms.shape != (p.W.shape[0],) \
+                or not (p.rate_rms > 0).all() or not all(0 <= i < len(p.obs_names) for i in p.rates):
             raise AgentError("corrupt linear policy: array shapes or values do not match its features")
         return p
 
@@ -139,10 +160,25 @@ def features(obs: np.ndarray, filt: np.ndarray | None, alphas: np.ndarray) -> tu
     return np.concatenate([obs, filt.reshape(obs.shape[0], -1)], axis=1), filt
 
 
-def z_to_action(z, ct_range) -> np.ndarray:
-    from torsioride_env.wrappers import log_ratio_action
+def clipped_action(u, b, r, kappa, ct_range) -> np.ndarray:
+    """Environment actions of the torque requests ``u = W n`` (N, links), the log damping ``b``
+    (links,) or (N, links), the measured bar rates ``r`` (N, links) and their scales ``kappa``:
+    ``Ct / Ct_nom = clip(10 ** b - kappa u r / (r^2 + (0.1 kappa)^2), lo, hi)`` (module docstring)."""
+    from torsioride_env.wrappers import ratio_to_action
 
-    return log_ratio_action(z, ct_range).astype(np.float32)
+    lo, hi = (float(v) for v in ct_range)
+    r = np.asarray(r, float)
+    ratio = np.clip(10.0 ** np.asarray(b, float) - kappa * u * r / (r * r + (0.1 * kappa) ** 2), lo, hi)
+    return ratio_to_action(ratio, ct_range).astype(np.float32)
+
+
+def rate_entries(obs_names, links) -> tuple[int, ...]:
+    """The observation entries ``bar_rate_link{i}`` of the suspended links, in link order."""
+    names = list(obs_names)
+    try:
+        return tuple(names.index(f"bar_rate_link{i + 1}") for i in links)  # (links 0-3, names 1-4)
+    except ValueError:
+        raise AgentError("the linear policy needs the sensors track's bar_rate_link entries") from None
 
 
 class LinearPolicyController(Controller):
@@ -150,7 +186,7 @@ class LinearPolicyController(Controller):
 
     name = "policy"
     obs_mode = "sensors"
-    action_param = "log_ratio"  # (no base law: evaluate.py builds no design environment for it)
+    action_param = "linear"  # (no base law: evaluate.py builds no design environment for it)
 
     def __init__(self, policy: LinearPolicy, env=None, source: str = "", config: dict | None = None):
         self.policy = policy
@@ -180,10 +216,9 @@ class LinearPolicyController(Controller):
     def __call__(self, obs):
         o = np.asarray(obs, float)
         single = o.ndim == 1
-        f, self._filt = features((o[None] if single else o)[:, self._inputs], self._filt, self._alphas)
-        p = self.policy
-        z = ((f - p.mean) / p.scale) @ p.W.T + p.b
-        a = z_to_action(z, p.ct_range)
+        o = o[None] if single else o
+        f, self._filt = features(o[:, self._inputs], self._filt, self._alphas)
+        a = self.policy.action(f, o)
         return a[0] if single else a
 
     def describe(self) -> dict:
@@ -235,13 +270,15 @@ def measured_inputs(obs_names) -> tuple[int, ...]:
     return tuple(i for i, n in enumerate(obs_names) if not n.startswith("damping_link"))
 
 
-def rollout_costs(venv, W, b, mean, scale, alphas, ct_range, seeds, inputs, record=None) -> np.ndarray:
+def rollout_costs(venv, W, b, mean, scale, alphas, ct_range, seeds, inputs, rates=None, kappa=None,
+                  record=None) -> np.ndarray:
     """One episode per vehicle of the native vector env ``venv`` (vehicle i: terrain ``seeds[i]``,
     parameters ``W[i]`` (links, F), ``b[i]``; W None: the passive suspension); the mean comfort
     cost ``-mean_t r_t`` per vehicle (the episode's a_v^2 at the control instants).  ``record``:
     a list that receives every step's features (the normalisation rollout)."""
     inputs = np.asarray(inputs)
-    obs = _reset(venv, seeds)[:, inputs]
+    raw = _reset(venv, seeds)
+    obs = raw[:, inputs]
     n = len(seeds)
     total = np.zeros(n)
     steps = 0
@@ -254,10 +291,10 @@ def rollout_costs(venv, W, b, mean, scale, alphas, ct_range, seeds, inputs, reco
             if record is not None:
                 record.append(f)
         else:
-            z = np.einsum("naf,nf->na", W, (f - mean) / scale) + b
-            act = z_to_action(z, ct_range)
-        obs, r, term, trunc, _ = venv.step(act)
-        obs = obs[:, inputs]
+            u = np.einsum("naf,nf->na", W, (f - mean) / scale)
+            act = clipped_action(u, b, raw[:, rates], kappa, ct_range)
+        raw, r, term, trunc, _ = venv.step(act)
+        obs = raw[:, inputs]
         total += r
         steps += 1
         if np.any(term | trunc):
@@ -300,13 +337,16 @@ def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int |
     nvn = min(s["norm_episodes"], 2 * P)
     seeds0 = list(rng.integers(0, TRAIN_SEED_LIMIT, 2 * P))
     inputs = measured_inputs(venv.obs_names)
-    rollout_costs(venv, None, None, None, None, alphas, cfg.ct_range, seeds0, inputs, rec)
+    rates = list(rate_entries(venv.obs_names, venv.links))
+    rollout_costs(venv, None, None, None, None, alphas, cfg.ct_range, seeds0, inputs, record=rec)
     f = np.concatenate([r[:nvn] for r in rec], axis=0)
     F = f.shape[1]
     mean, scale = f.mean(axis=0), (f.std(axis=0) + 1e-9) * math.sqrt(F)
+    pos = [list(inputs).index(i) for i in rates]  # the rates among the features (the unfiltered block)
+    kappa = np.sqrt(np.mean(f[:, pos] ** 2, axis=0))
     nl = venv.single_action_space.shape[0]
     pol = LinearPolicy(tuple(venv.obs_names), inputs, taus, cfg.control_period, tuple(cfg.ct_range), mean, scale,
-                       np.zeros((nl, F)), np.zeros(nl))
+                       np.zeros((nl, F)), np.zeros(nl), tuple(rates), kappa)
     theta = pol.theta()
     nW = nl * F
     m, v = np.zeros_like(theta), np.zeros_like(theta)
@@ -316,7 +356,7 @@ def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int |
     def validate(th):
         Wv = np.broadcast_to(th[:nW].reshape(nl, F), (n_val, nl, F))
         bv = np.broadcast_to(th[nW:], (n_val, nl))
-        return rollout_costs(vval, Wv, bv, mean, scale, alphas, cfg.ct_range, val_seeds, inputs)
+        return rollout_costs(vval, Wv, bv, mean, scale, alphas, cfg.ct_range, val_seeds, inputs, rates, kappa)
 
     j_passive = validate(np.zeros_like(theta))
 
@@ -344,7 +384,7 @@ def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int |
             th[1::2] = theta - s["sigma"] * delta
             seeds = np.repeat(rng.integers(0, TRAIN_SEED_LIMIT, P), 2)
             j = rollout_costs(venv, th[:, :nW].reshape(2 * P, nl, F), th[:, nW:], mean, scale, alphas,
-                              cfg.ct_range, seeds, inputs)
+                              cfg.ct_range, seeds, inputs, rates, kappa)
             dif = np.log(j[1::2]) - np.log(j[0::2])  # > 0: the + direction rides better
             g = (dif[:, None] * delta).sum(axis=0) / (P * (dif.std() + 1e-12))
             m = b1 * m + (1 - b1) * g

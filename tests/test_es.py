@@ -7,7 +7,8 @@ import pytest
 from scipy import signal
 
 from agents.errors import AgentError
-from agents.es import LinearPolicy, LinearPolicyController, features, measured_inputs, settings, train
+from agents.es import (LinearPolicy, LinearPolicyController, clipped_action, features, measured_inputs, rate_entries,
+                       settings, train)
 from torsioride_env.envs.vector import TorsioRideVectorEnv
 
 
@@ -19,7 +20,8 @@ def _policy(env, W=None, b=None, taus=(0.05, 0.3)):
     rng = np.random.default_rng(1)
     return LinearPolicy(tuple(env.obs_names), inputs, taus, env.config.control_period, tuple(env.config.ct_range),
                         rng.normal(size=F), rng.uniform(1, 2, F),
-                        np.zeros((nl, F)) if W is None else W, np.zeros(nl) if b is None else b)
+                        np.zeros((nl, F)) if W is None else W, np.zeros(nl) if b is None else b,
+                        rate_entries(env.obs_names, env.links), np.full(nl, 0.3))
 
 
 def test_zero_parameters_are_the_passive_suspension():
@@ -37,6 +39,22 @@ def test_bias_is_the_log_damping_ratio():
     obs, _ = env.reset(seed=0)
     ratio = env.action_to_ct(ctl(obs)) / env.ct_nominal
     np.testing.assert_allclose(ratio[0], [hi ** 0.5, lo ** 0.5], rtol=1e-6)
+
+
+def test_the_damper_realises_the_requested_torque_where_it_can():
+    """Ct r = requested torque when the request is dissipative and within range (up to eps in the
+    feedback part); a request against the motion gives Ct_min, a large one Ct_max."""
+    ct_range, kappa = (0.1, 10.0), np.array([0.3])
+    r = np.array([[0.6]])
+    u = np.array([[-0.5]])  # asks for more torque along the motion: harder damping
+    a = clipped_action(u, np.zeros(1), r, kappa, ct_range)
+    ratio = 0.1 + (a + 1) / 2 * (10 - 0.1)
+    want = 1.0 - kappa * u * 0.6 / (0.6 ** 2 + (0.1 * kappa) ** 2)
+    torque = (1.0 * 0.6 - kappa * u)  # requested, units Ct_nom x rate: realised within 0.3 %
+    np.testing.assert_allclose(ratio * 0.6, torque, rtol=3e-3)
+    np.testing.assert_allclose(ratio, want, rtol=1e-6)
+    assert clipped_action(np.array([[100.0]]), np.zeros(1), r, kappa, ct_range)[0, 0] == -1.0
+    assert clipped_action(np.array([[-100.0]]), np.zeros(1), r, kappa, ct_range)[0, 0] == pytest.approx(1.0)
 
 
 def test_filters_are_first_order_low_passes():
@@ -99,13 +117,14 @@ def test_bad_settings_are_refused():
 def test_es_learns_from_passive_and_the_folder_evaluates(tmp_path, capsys):
     """A short run on the rear axle (where softer damping pays): validation below passive, and the
     folder is a --policy of evaluate.py."""
-    hp = {"population": 8, "sigma": 0.05, "w_scale": 0.3, "learning_rate": 0.05, "episode_s": 3.0,
+    hp = {"population": 8, "sigma": 0.05, "w_scale": 0.3, "learning_rate": 0.02, "episode_s": 3.0,
           "taus": [0.3], "eval_every": 5, "norm_episodes": 4}
     out = tmp_path / "es"
     s = train("rear", "unloaded", 0, out, hp, timesteps=16 * 300 * 20, n_eval_episodes=4, progress=lambda m: None)
     assert s["env_steps"] == 16 * 300 * 20
     log = np.genfromtxt(out / "eval_log.csv", delimiter=",", names=True)
-    assert len(log) == 4 and s["best_valid_change_pct"] == log["valid_change_pct"].min() < -1.0
+    assert len(log) == 4 and s["best_valid_change_pct"] == pytest.approx(log["valid_change_pct"].min(), abs=1e-4)
+    assert s["best_valid_change_pct"] < -1.0
     from agents.evaluate_cli import main
 
     rc = main(["--axle", "rear", "--policy", str(out), "--controller", "passive", "--episodes", "4",
