@@ -1,6 +1,12 @@
 """Generalisation grid (issue 12, §4): every chosen controller over operating and model-uncertainty cells.
 
     evaluate.py --axle both --controller passive,skyhook,clipped_lqr --grid [FILE] [--json PATH] [--jobs 2]
+    evaluate.py --axle both --policy pretrained:randomized --controller passive,lqg --grid --episodes 8
+
+With ``--policy`` the policy runs in every cell too (a residual's base law designed on the nominal
+vehicle, like every model-based controller) and, when ``lqg`` is among the controllers, its paired
+change against ``lqg`` per cell is printed and stored (``policy_vs``: mean, 95 % interval, verdict
+``beats`` / ``tie`` / ``worse``) with the count of cells it beats.
 
 A cell sets some of the environment's plant/operating arguments; the others keep the evaluation's
 (``--load``, ``--speed-kmh``) or the environment's defaults.  Keys of a cell:
@@ -111,22 +117,45 @@ def read_cells(spec: str) -> list[dict]:
 
 
 def _cell_worker(args):
-    names, kw, seeds, design = args
+    names, kw, seeds, design, policy = args
     import torch
     from threadpoolctl import threadpool_limits
 
-    from .benchmark import controller_results, run_controllers
+    from .benchmark import controller_results, policy_env_overrides, run_controllers
 
     torch.set_num_threads(1)
+    pol = None
+    if policy is not None:  # (a path: loaded in the worker process; a residual's base law is designed nominally)
+        from .sb3 import load_policy
+
+        pol = load_policy(policy, kw.get("axle", "both"), kw.get("load", "unloaded"))
+        clash = sorted(set(policy_env_overrides(pol)) & set(CELL_KEYS) & set(kw))
+        if clash:
+            raise ValueError(f"the policy was trained with its own {clash}: the grid cell's value would be overridden")
     with threadpool_limits(limits=1, user_api="blas"):
-        run = run_controllers(names, kw, seeds, None, design)
+        run = run_controllers(names, kw, seeds, pol, design)
     return controller_results(run), run["envs"]
 
 
+def versus(results: dict, name: str, ref: str, seed: int = 0) -> dict:
+    """Paired change of ``name`` against ``ref`` in one cell (%, 95 % bootstrap interval over terrains)."""
+    import numpy as np
+
+    from . import stats
+
+    ch = stats.paired_change(results[name]["per_terrain"], results[ref]["per_terrain"], np.random.default_rng(seed))
+    return {"mean": ch["mean"], "ci": ch["ci"], "verdict": _verdict(ch["ci"])}
+
+
+def _verdict(ci) -> str:
+    return "beats" if ci and ci[1] < 0 else ("worse" if ci and ci[0] > 0 else "tie")
+
+
 def run_grid(names, base: dict, cells: list[dict], seeds: list[int], design="nominal", jobs: int = 1,
-             log=None) -> list[dict]:
-    """``[{"cell", "controllers", "seconds"}]``, one entry per cell (``base``: the evaluation's env kwargs)."""
-    tasks = [(list(names), {**base, **cell}, seeds, design) for cell in cells]
+             log=None, policy: str | None = None) -> list[dict]:
+    """``[{"cell", "controllers", "seconds"}]``, one entry per cell (``base``: the evaluation's env kwargs;
+    ``policy``: a ``--policy`` path, run in every cell as "policy")."""
+    tasks = [(list(names), {**base, **cell}, seeds, design, policy) for cell in cells]
     out = []
     t0 = time.perf_counter()
     if jobs > 1 and len(cells) > 1:
@@ -171,20 +200,35 @@ def format_grid(grid: list[dict]) -> str:
 
 def main_grid(args, names, base: dict, seeds: list[int], design, log) -> int:
     """``evaluate.py --grid``: run, print the table, write the JSON."""
-    if args.policy is not None:
-        raise ValueError("--grid runs built-in controllers only (no --policy yet)")
     cells = read_cells(args.grid)
-    log(f"grid: {len(cells)} cells x {len(names)} controllers x {len(seeds)} terrains, axle={args.axle}")
+    log(f"grid: {len(cells)} cells x {len(names) + (args.policy is not None)} controllers x {len(seeds)} terrains, "
+        f"axle={args.axle}")
     t0 = time.perf_counter()
-    grid = run_grid(names, base, cells, seeds, design, jobs=args.jobs, log=log)
+    grid = run_grid(names, base, cells, seeds, design, jobs=args.jobs, log=log, policy=args.policy)
+    ref = getattr(args, "versus", None) or ("lqg" if "lqg" in names else None)
+    if args.policy is not None and ref is not None:
+        if ref not in names:
+            raise ValueError(f"--versus {ref!r} is not among the controllers")
+        for g in grid:
+            g["policy_vs"] = {"reference": ref, **versus(g["controllers"], "policy", ref)}
     wall = time.perf_counter() - t0
     print(f"TorsioRide-v0 generalisation grid, axle={args.axle}, {len(seeds)} terrains (seeds {seeds[0]}..{seeds[-1]}), "
           f"controllers designed on: {design}")
     print(format_grid(grid))
+    if grid and "policy_vs" in grid[0]:
+        ref = grid[0]["policy_vs"]["reference"]
+        wins = sum(g["policy_vs"]["verdict"] == "beats" for g in grid)
+        print(f"\npolicy against {ref}, paired per cell (%, 95 % interval):")
+        for g in grid:
+            v = g["policy_vs"]
+            print(f"  {_label(g['cell']):<{max(34, *(len(_label(x['cell'])) + 2 for x in grid))}}"
+                  f"{v['mean']:+7.2f} [{v['ci'][0]:+.2f}, {v['ci'][1]:+.2f}]  {v['verdict']}")
+        print(f"policy beats {ref} in {wins} of {len(grid)} cells (interval below 0)")
     print(f"{len(cells)} cells in {wall:.0f} s")
     if args.json:
         config = {"axle": args.axle, "env_kwargs": base, "terrain_seeds": seeds, "episodes": len(seeds),
-                  "design": design, "cells": cells, "wall_s": round(wall, 1), "jobs": args.jobs}
+                  "design": design, "cells": cells, "wall_s": round(wall, 1), "jobs": args.jobs,
+                  "policy": args.policy}
         Path(args.json).write_text(json.dumps({"grid": grid, "config": config}, indent=2, default=float))
         print(f"wrote {args.json}")
     sys.stdout.flush()
