@@ -313,11 +313,11 @@ def test_residual_span_option(tmp_path):
 
     from agents.sb3 import PRETRAINED_DIR, load_policy
 
-    pol = load_policy("pretrained", "both", "loaded")
+    pol = load_policy("pretrained:oracle", "both", "loaded")
     pol.check_env(venv)
     assert pol._amap.residual_span == 0.25  # agents/hyperparams/sac_clipped_start.yml
     old = tmp_path / "old_run"
-    shutil.copytree(PRETRAINED_DIR / "both_loaded", old)
+    shutil.copytree(PRETRAINED_DIR / "both_loaded_oracle", old)
     cfg = json.loads((old / "config.json").read_text())
     cfg.pop("residual_span")
     cfg["hyperparams"].pop("residual_span")

@@ -130,3 +130,33 @@ def test_jobs_split_gives_the_same_numbers():
     two = run_controllers(["passive", "add", "skyhook"], kw, [10000, 10001], jobs=2)
     assert list(two["episodes"]) == ["passive", "add", "skyhook"]
     assert two["episodes"] == one["episodes"]
+
+
+def test_grid_runs_a_policy_in_every_cell_against_lqg(tmp_path, capsys):
+    """--grid --policy: a policy at its passive start (an ES run whose best is the start) rides like
+    passive in every cell, and its paired change against lqg is reported per cell."""
+    from agents.es import train
+    from agents.evaluate_cli import main
+
+    pol = tmp_path / "es"
+    train("front", "unloaded", 0, pol, {"population": 2, "episode_s": 0.2, "taus": [0.3], "eval_every": 1,
+                                         "norm_episodes": 2, "sigma": 1e-6, "learning_rate": 1e-9}, timesteps=80,
+          n_eval_episodes=2,
+          progress=lambda m: None)
+    f = tmp_path / "cells.json"
+    f.write_text(json.dumps([{"speed_kmh": 8.0}, {"lag_ms": 30}]))
+    out = tmp_path / "g.json"
+    assert main(["--axle", "front", "--controller", "passive,lqg", "--policy", str(pol), "--episodes", "2",
+                 "--episode-s", "0.5", "--grid", str(f), "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "policy against lqg, paired per cell" in text and "of 2 cells" in text
+    d = json.loads(out.read_text())
+    assert d["config"]["policy"] == str(pol)
+    for g in d["grid"]:
+        c = g["controllers"]
+        assert set(c) == {"passive", "lqg", "policy"}
+        np.testing.assert_allclose(c["policy"]["per_terrain"], c["passive"]["per_terrain"], rtol=1e-6)
+        v = g["policy_vs"]
+        assert v["reference"] == "lqg" and v["verdict"] in ("beats", "tie", "worse")
+        want = 100 * (np.array(c["policy"]["per_terrain"]) / np.array(c["lqg"]["per_terrain"]) - 1)
+        assert v["mean"] == pytest.approx(want.mean())

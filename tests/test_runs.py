@@ -173,9 +173,9 @@ def test_safe_loading_gives_identical_actions():
     from agents.sb3 import PRETRAINED_DIR, algo_class, load_policy
 
     rng = np.random.default_rng(1)
-    for name in ("front_unloaded", "both_loaded"):
-        axle, load = name.split("_")
-        safe = load_policy("pretrained", axle, load)
+    for name in ("front_unloaded", "both_loaded_oracle"):  # the headline (sensors) and an oracle agent
+        axle, load, *variant = name.split("_")
+        safe = load_policy("pretrained" + (f":{variant[0]}" if variant else ""), axle, load)
         ref = algo_class("sac").load(str(PRETRAINED_DIR / name / "best_model.zip"), device="cpu")
         obs = rng.standard_normal((256, ref.observation_space.shape[0])).astype(np.float32) * 2
         a_ref, _ = ref.predict(obs, deterministic=True)

@@ -146,7 +146,7 @@ def test_old_and_misplaced_keys_refused_in_files(tmp_path):
         f.write_text(text)
         with pytest.raises(AgentError, match=msg):
             load_hyperparams("sac", f)
-    cfg = json.loads((PRETRAINED_DIR / "both_loaded" / "config.json").read_text())
+    cfg = json.loads((PRETRAINED_DIR / "both_loaded_oracle" / "config.json").read_text())
     assert "actor_delay" in cfg["hyperparams"]  # an old record
     _, run = split_hyperparams(cfg["hyperparams"], "sac")
     new = split_hyperparams(load_hyperparams("sac", HYPERPARAMS_DIR / "oracle" / "sac_clipped_start.yml"), "sac")[1]
