@@ -302,6 +302,74 @@ def rollout_costs(venv, W, b, mean, scale, alphas, ct_range, seeds, inputs, rate
     return -total / steps
 
 
+def start_policy(venv, rng: np.random.Generator, s: dict) -> LinearPolicy:
+    """The passive start (W = 0, b = 0) with its feature normalisation and rate scales, from a
+    passive rollout of the training vehicles on training terrains (``s``: the ES settings)."""
+    from .vec import TRAIN_SEED_LIMIT
+
+    cfg = venv.config
+    taus = tuple(s["taus"])
+    alphas = np.array([1.0 - math.exp(-cfg.control_period / t) for t in taus])
+    rec: list = []
+    n = venv.num_envs
+    seeds0 = list(rng.integers(0, TRAIN_SEED_LIMIT, n))
+    inputs = measured_inputs(venv.obs_names)
+    rates = list(rate_entries(venv.obs_names, venv.links))
+    rollout_costs(venv, None, None, None, None, alphas, cfg.ct_range, seeds0, inputs, record=rec)
+    f = np.concatenate([r[:min(s["norm_episodes"], n)] for r in rec], axis=0)
+    F = f.shape[1]
+    mean, scale = f.mean(axis=0), (f.std(axis=0) + 1e-9) * math.sqrt(F)
+    pos = [list(inputs).index(i) for i in rates]  # the rates among the features (the unfiltered block)
+    kappa = np.sqrt(np.mean(f[:, pos] ** 2, axis=0))
+    nl = venv.single_action_space.shape[0]
+    return LinearPolicy(tuple(venv.obs_names), inputs, taus, cfg.control_period, tuple(cfg.ct_range), mean, scale,
+                        np.zeros((nl, F)), np.zeros(nl), tuple(rates), kappa)
+
+
+class _Adam:
+    """Adam ascent on theta (Kingma & Ba): ``step(g, it)`` returns the step for gradient ``g``."""
+
+    def __init__(self, n: int, lr: float, b1: float = 0.9, b2: float = 0.999):
+        self.m, self.v, self.lr, self.b1, self.b2 = np.zeros(n), np.zeros(n), lr, b1, b2
+
+    def step(self, g: np.ndarray, it: int) -> np.ndarray:
+        self.m = self.b1 * self.m + (1 - self.b1) * g
+        self.v = self.b2 * self.v + (1 - self.b2) * g * g
+        return self.lr * (self.m / (1 - self.b1 ** it)) / (np.sqrt(self.v / (1 - self.b2 ** it)) + 1e-8)
+
+
+def es_iteration(venv, pol: LinearPolicy, theta, adam: _Adam, it: int, rng: np.random.Generator, s: dict):
+    """One antithetic iteration on ``venv`` (2P vehicles, pair i on one training terrain): the new theta."""
+    from .vec import TRAIN_SEED_LIMIT
+
+    P = venv.num_envs // 2
+    nl, F = pol.W.shape
+    nW = nl * F
+    delta = rng.standard_normal((P, theta.size))
+    delta[:, :nW] *= s["w_scale"]
+    th = np.empty((2 * P, theta.size))
+    th[0::2] = theta + s["sigma"] * delta
+    th[1::2] = theta - s["sigma"] * delta
+    seeds = np.repeat(rng.integers(0, TRAIN_SEED_LIMIT, P), 2)
+    j = rollout_costs(venv, th[:, :nW].reshape(2 * P, nl, F), th[:, nW:], pol.mean, pol.scale, pol.alphas,
+                      pol.ct_range, seeds, pol.inputs, list(pol.rates), pol.rate_rms)
+    dif = np.log(j[1::2]) - np.log(j[0::2])  # > 0: the + direction rides better
+    g = (dif[:, None] * delta).sum(axis=0) / (P * (dif.std() + 1e-12))
+    step = adam.step(g, it)
+    step[:nW] *= s["w_scale"]  # the W part moves in the scaled coordinates
+    return theta + step
+
+
+def validation_costs(vval, pol: LinearPolicy, theta, seeds) -> np.ndarray:
+    """The mean comfort cost of theta on the validation vehicles (one terrain each)."""
+    nl, F = pol.W.shape
+    n = vval.num_envs
+    W = np.broadcast_to(theta[:nl * F].reshape(nl, F), (n, nl, F))
+    b = np.broadcast_to(theta[nl * F:], (n, nl))
+    return rollout_costs(vval, W, b, pol.mean, pol.scale, pol.alphas, pol.ct_range, seeds, pol.inputs,
+                         list(pol.rates), pol.rate_rms)
+
+
 def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int | None = None,
           n_eval_episodes: int | None = None, overwrite: bool = False, command: str = "", hp_file: str = "",
           progress=print) -> dict:
@@ -309,7 +377,7 @@ def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int |
     from torsioride_env.envs.vector import TorsioRideVectorEnv
 
     from .runfiles import atomic_write_json
-    from .vec import TRAIN_SEED_LIMIT, VALID_SEED_BASE
+    from .vec import VALID_SEED_BASE
 
     s = settings(hp)
     budget = int(timesteps if timesteps is not None else s["n_timesteps"])
@@ -325,40 +393,16 @@ def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int |
     P = s["population"]
     venv = TorsioRideVectorEnv(num_envs=2 * P, **train_kw)
     vval = TorsioRideVectorEnv(num_envs=n_val, **env_kwargs)
-    cfg = venv.config
-    ep_steps = cfg.episode_steps
+    ep_steps = venv.config.episode_steps
     per_iter = 2 * P * ep_steps
     iters = max(1, budget // per_iter)
     rng = np.random.default_rng(seed)
-    taus = tuple(s["taus"])
-    alphas = np.array([1.0 - math.exp(-cfg.control_period / t) for t in taus])
-    # feature normalisation: a passive rollout on training terrains
-    rec: list = []
-    nvn = min(s["norm_episodes"], 2 * P)
-    seeds0 = list(rng.integers(0, TRAIN_SEED_LIMIT, 2 * P))
-    inputs = measured_inputs(venv.obs_names)
-    rates = list(rate_entries(venv.obs_names, venv.links))
-    rollout_costs(venv, None, None, None, None, alphas, cfg.ct_range, seeds0, inputs, record=rec)
-    f = np.concatenate([r[:nvn] for r in rec], axis=0)
-    F = f.shape[1]
-    mean, scale = f.mean(axis=0), (f.std(axis=0) + 1e-9) * math.sqrt(F)
-    pos = [list(inputs).index(i) for i in rates]  # the rates among the features (the unfiltered block)
-    kappa = np.sqrt(np.mean(f[:, pos] ** 2, axis=0))
-    nl = venv.single_action_space.shape[0]
-    pol = LinearPolicy(tuple(venv.obs_names), inputs, taus, cfg.control_period, tuple(cfg.ct_range), mean, scale,
-                       np.zeros((nl, F)), np.zeros(nl), tuple(rates), kappa)
+    pol = start_policy(venv, rng, s)
+    nl, F = pol.W.shape
     theta = pol.theta()
-    nW = nl * F
-    m, v = np.zeros_like(theta), np.zeros_like(theta)
-    b1, b2 = 0.9, 0.999
+    adam = _Adam(theta.size, s["learning_rate"])
     val_seeds = [VALID_SEED_BASE + k for k in range(n_val)]
-
-    def validate(th):
-        Wv = np.broadcast_to(th[:nW].reshape(nl, F), (n_val, nl, F))
-        bv = np.broadcast_to(th[nW:], (n_val, nl))
-        return rollout_costs(vval, Wv, bv, mean, scale, alphas, cfg.ct_range, val_seeds, inputs, rates, kappa)
-
-    j_passive = validate(np.zeros_like(theta))
+    j_passive = validation_costs(vval, pol, np.zeros_like(theta), val_seeds)
 
     def change_pct(j):  # A(8) is proportional to a_v = sqrt(cost): paired mean over the validation terrains
         return float(100.0 * (np.mean(np.sqrt(j / j_passive)) - 1.0))
@@ -377,23 +421,9 @@ def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int |
              f"{F} features x {nl} links; validation on {n_val} terrains")
     try:
         for it in range(1, iters + 1):
-            delta = rng.standard_normal((P, theta.size))
-            delta[:, :nW] *= s["w_scale"]
-            th = np.empty((2 * P, theta.size))
-            th[0::2] = theta + s["sigma"] * delta
-            th[1::2] = theta - s["sigma"] * delta
-            seeds = np.repeat(rng.integers(0, TRAIN_SEED_LIMIT, P), 2)
-            j = rollout_costs(venv, th[:, :nW].reshape(2 * P, nl, F), th[:, nW:], mean, scale, alphas,
-                              cfg.ct_range, seeds, inputs, rates, kappa)
-            dif = np.log(j[1::2]) - np.log(j[0::2])  # > 0: the + direction rides better
-            g = (dif[:, None] * delta).sum(axis=0) / (P * (dif.std() + 1e-12))
-            m = b1 * m + (1 - b1) * g
-            v = b2 * v + (1 - b2) * g * g
-            step = s["learning_rate"] * (m / (1 - b1 ** it)) / (np.sqrt(v / (1 - b2 ** it)) + 1e-8)
-            step[:nW] *= s["w_scale"]  # the W part moves in the scaled coordinates
-            theta = theta + step
+            theta = es_iteration(venv, pol, theta, adam, it, rng, s)
             if it % s["eval_every"] == 0 or it == iters:
-                ch = change_pct(validate(theta))
+                ch = change_pct(validation_costs(vval, pol, theta, val_seeds))
                 wall = time.time() - t0
                 log.writerow([it, it * per_iter, round(wall, 1), round(ch, 4)])
                 log_f.flush()
