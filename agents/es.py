@@ -417,8 +417,9 @@ def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int |
     log.writerow(["iteration", "env_steps", "wall_s", "valid_change_pct"])
     best = (0.0, 0, theta.copy())
     t0 = time.time()
-    progress(f"ES: {iters} iterations x {2 * P} vehicles x {ep_steps} steps = {iters * per_iter} env steps, "
-             f"{F} features x {nl} links; validation on {n_val} terrains")
+    progress(f"training ES from scratch (clipped linear policy, no base law) for {iters * per_iter} env steps into "
+             f"{out}: axle {axle}, {load}, track sensors, recipe {hp_file or 'default'}; {iters} iterations x "
+             f"{2 * P} vehicles x {ep_steps} steps, {F} features x {nl} links; validation on {n_val} terrains")
     try:
         for it in range(1, iters + 1):
             theta = es_iteration(venv, pol, theta, adam, it, rng, s)
