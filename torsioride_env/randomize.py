@@ -47,7 +47,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .envs._common import RideFace
+from .envs._common import RideFace, row_seeds
 from .envs.config import RideConfig
 from .envs.torsioride import check_action
 from .params import LOADS
@@ -202,14 +202,7 @@ class RandomizedVectorEnv(RideFace, VectorEnv):
 
     def reset(self, *, seed=None, options=None):
         N = self.num_envs
-        if seed is None:
-            seeds = [None] * N
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(N)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != N:
-                raise ValueError(f"seed list must have num_envs={N} entries, got {len(seeds)}")
+        seeds = row_seeds(seed, N)
         mask = None if options is None else options.get("reset_mask")
         rows = range(N) if mask is None else np.nonzero(np.asarray(mask, dtype=bool))[0]
         if mask is not None and (np.asarray(mask).shape != (N,) or not len(rows)):

@@ -25,6 +25,19 @@ def _cached_core(cfg: RideConfig, kernel: bool) -> RideCore:
     return RideCore(cfg, kernel=kernel)
 
 
+def row_seeds(seed, n: int) -> list:
+    """Per-vehicle seeds of a vector env's ``reset(seed=...)``: None for all, an int s -> s + i
+    (``SyncVectorEnv`` semantics), or a list of ``n`` seeds."""
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)):
+        return [int(seed) + i for i in range(n)]
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"seed list must have num_envs={n} entries, got {len(seeds)}")
+    return seeds
+
+
 class RideFace:
     """The public face of a TorsioRide environment (the single env and the native vector env):
     the names controllers, agents, evaluation and rendering use, and nothing else.  Damping in

@@ -9,7 +9,7 @@ from gymnasium.vector.utils import batch_space
 
 from ._blas import blas_limited
 from .core import RideConfig
-from ._common import RideFace, get_core, info_arrays, make_spaces, post_info, with_masks
+from ._common import RideFace, get_core, info_arrays, make_spaces, post_info, row_seeds, with_masks
 from .sensing import sensor_line
 from .torsioride import check_action, check_spec_steps
 
@@ -82,14 +82,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
         N = self.num_envs
-        if seed is None:
-            seeds = [None] * N
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(N)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != N:
-                raise ValueError(f"seed list must have num_envs={N} entries, got {len(seeds)}")
+        seeds = row_seeds(seed, N)
         mask = None if options is None else options.get("reset_mask")
         if mask is None:
             rows = np.arange(N)
