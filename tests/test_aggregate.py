@@ -64,7 +64,7 @@ def test_aggregate_cli_real_runs_and_evaluation_jsons(tmp_path):
     ev.mkdir()
     assert main(short + ["--policy", str(pre), "--json", str(ev / "s0.json")]) == 0
     out = tmp_path / "agg.json"
-    assert main(short + ["--runs", f"pre={pre}*", "--runs", f"js={ev}/*.json", "--controller", "skyhook",
+    assert main(short + ["--runs", f"pre={pre}", "--runs", f"js={ev}/*.json", "--controller", "skyhook",
                          "--aggregate", "--baseline", "skyhook", "--json", str(out)]) == 0
     d = json.loads(out.read_text())
     g = d["groups"]
