@@ -128,7 +128,8 @@ def _cell_worker(args):
     if policy is not None:  # (a path: loaded in the worker process; a residual's base law is designed nominally)
         from .sb3 import load_policy
 
-        pol = load_policy(policy, kw.get("axle", "both"), kw.get("load", "unloaded"))
+        spec, axle, load = policy  # resolved with the evaluation's set-up, not the cell's load
+        pol = load_policy(spec, axle, load)
         clash = sorted(set(policy_env_overrides(pol)) & set(CELL_KEYS) & set(kw))
         if clash:
             raise ValueError(f"the policy was trained with its own {clash}: the grid cell's value would be overridden")
@@ -152,9 +153,10 @@ def _verdict(ci) -> str:
 
 
 def run_grid(names, base: dict, cells: list[dict], seeds: list[int], design="nominal", jobs: int = 1,
-             log=None, policy: str | None = None) -> list[dict]:
+             log=None, policy: tuple | None = None) -> list[dict]:
     """``[{"cell", "controllers", "seconds"}]``, one entry per cell (``base``: the evaluation's env kwargs;
-    ``policy``: a ``--policy`` path, run in every cell as "policy")."""
+    ``policy``: (``--policy`` spec, axle, load), the agent of the evaluation's set-up, run in every cell
+    as "policy": a ``pretrained`` spec names the same agent in a cell that changes the load)."""
     tasks = [(list(names), {**base, **cell}, seeds, design, policy) for cell in cells]
     out = []
     t0 = time.perf_counter()
@@ -204,7 +206,8 @@ def main_grid(args, names, base: dict, seeds: list[int], design, log) -> int:
     log(f"grid: {len(cells)} cells x {len(names) + (args.policy is not None)} controllers x {len(seeds)} terrains, "
         f"axle={args.axle}")
     t0 = time.perf_counter()
-    grid = run_grid(names, base, cells, seeds, design, jobs=args.jobs, log=log, policy=args.policy)
+    policy = None if args.policy is None else (args.policy, args.axle, base.get("load", "unloaded"))
+    grid = run_grid(names, base, cells, seeds, design, jobs=args.jobs, log=log, policy=policy)
     ref = getattr(args, "versus", None) or ("lqg" if "lqg" in names else None)
     if args.policy is not None and ref is not None:
         if ref not in names:

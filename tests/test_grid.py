@@ -132,7 +132,7 @@ def test_jobs_split_gives_the_same_numbers():
     assert two["episodes"] == one["episodes"]
 
 
-def test_grid_runs_a_policy_in_every_cell_against_lqg(tmp_path, capsys):
+def test_grid_runs_a_policy_in_every_cell_against_lqg(tmp_path, capsys, monkeypatch):
     """--grid --policy: a policy at its passive start (an ES run whose best is the start) rides like
     passive in every cell, and its paired change against lqg is reported per cell."""
     from agents.es import train
@@ -144,14 +144,25 @@ def test_grid_runs_a_policy_in_every_cell_against_lqg(tmp_path, capsys):
           n_eval_episodes=2,
           progress=lambda m: None)
     f = tmp_path / "cells.json"
-    f.write_text(json.dumps([{"speed_kmh": 8.0}, {"lag_ms": 30}]))
+    f.write_text(json.dumps([{"speed_kmh": 8.0}, {"lag_ms": 30, "load": "loaded"}]))
     out = tmp_path / "g.json"
-    assert main(["--axle", "front", "--controller", "passive,lqg", "--policy", str(pol), "--episodes", "2",
+    # as a shipped agent: a cell that changes the load runs the evaluation's agent (front_unloaded_x)
+    from agents import policy_paths
+
+    pre = tmp_path / "pre"
+    (pre / "front_unloaded_x").mkdir(parents=True)
+    for name in ("best_policy.json", "config.json"):
+        (pre / "front_unloaded_x" / name).write_bytes((pol / name).read_bytes())
+    from agents.runfiles import write_manifest
+
+    write_manifest(pre)
+    monkeypatch.setattr(policy_paths, "PRETRAINED_DIR", pre)
+    assert main(["--axle", "front", "--controller", "passive,lqg", "--policy", "pretrained:x", "--episodes", "2",
                  "--episode-s", "0.5", "--grid", str(f), "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "policy against lqg, paired per cell" in text and "of 2 cells" in text
     d = json.loads(out.read_text())
-    assert d["config"]["policy"] == str(pol)
+    assert d["config"]["policy"] == "pretrained:x"
     for g in d["grid"]:
         c = g["controllers"]
         assert set(c) == {"passive", "lqg", "policy"}
