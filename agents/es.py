@@ -60,7 +60,6 @@ env steps, wall s, validation A(8) change against passive %).
 from __future__ import annotations
 
 import csv
-import json
 import math
 import sys
 import time
@@ -260,11 +259,6 @@ def settings(hp: dict | None) -> dict:
     return s
 
 
-def _reset(venv, seeds):
-    obs, _ = venv.reset(seed=[int(s) for s in seeds])
-    return obs
-
-
 def measured_inputs(obs_names) -> tuple[int, ...]:
     """The observation entries a linear policy reads: all but the applied damping (``damping_link``)."""
     return tuple(i for i, n in enumerate(obs_names) if not n.startswith("damping_link"))
@@ -277,7 +271,9 @@ def rollout_costs(venv, W, b, mean, scale, alphas, ct_range, seeds, inputs, rate
     cost ``-mean_t r_t`` per vehicle (the episode's a_v^2 at the control instants).  ``record``:
     a list that receives every step's features (the normalisation rollout)."""
     inputs = np.asarray(inputs)
-    raw = _reset(venv, seeds)
+    from .evaluation import reset_with_seeds
+
+    raw, _ = reset_with_seeds(venv, [int(s) for s in seeds])
     obs = raw[:, inputs]
     n = len(seeds)
     total = np.zeros(n)
