@@ -114,7 +114,7 @@ def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, desi
 
 
 #: environment settings that change what an action or an observation means: a policy is run with its own
-POLICY_ENV_KEYS = ("ct_range", "control_period", "dt", "actuator_lag")
+POLICY_ENV_KEYS = ("ct_range", "control_period", "dt", "actuator_lag", "preview", "preview_points")
 
 
 def policy_env_overrides(policy) -> dict:

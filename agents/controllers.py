@@ -80,7 +80,9 @@ LAWS = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed")
 #: vehicle of docs/parameters.md (re-tuned after the bound-5 re-identification; before: 3e-8, 3e-8,
 #: 1e-9) (``python benchmarks/tune_clipped_rho.py``)
 CLIPPED_LQR_RHO = {"front": 1e-8, "rear": 1e-8, "both": 3e-8}
-BUILTIN = ("passive", "best_constant") + CLASSIC + ("mpc",)
+#: baselines with the wheelbase preview of the rear terrain (agents.preview; issue 13)
+PREVIEW = ("preview_lqg",)
+BUILTIN = ("passive", "best_constant") + CLASSIC + ("mpc",) + PREVIEW
 #: the evaluation tracks: the realistic sensor set (default) and the oracle full state
 TRACKS = ("sensors", "state")
 
@@ -419,6 +421,10 @@ def make_controller(name: str, env) -> Controller:
         return ClippedLQR(env)
     if name == "lqg":
         return ClippedLQR(env, estimator=True)
+    if name == "preview_lqg":
+        from .preview import PreviewLQG
+
+        return PreviewLQG(env)
     if name == "mpc":
         from .mpc import SemiActiveMPC
 
@@ -434,6 +440,6 @@ def controller_obs_mode(name: str, track: str | None = None) -> str | None:
     controller's own choice, the environment's default)."""
     if name == "clipped_lqr":
         return "state"
-    if name == "lqg":
+    if name in ("lqg", "preview_lqg"):
         return "sensors"
     return track

@@ -360,7 +360,8 @@ class ExperimentManager:
         act = (f"residual over {ap.split(':', 1)[1]} (span {c.get('residual_span') or 0.5})" if ap.startswith("residual:")
                else {"log_ratio": "log damping ratio, from scratch", "affine": "damping, from scratch"}.get(ap, ap))
         return (f"training {c['algo'].upper()} for {self.learn_steps} steps ({c['n_envs']} vehicles) into {self.out}: "
-                f"axle {c['axle']}, {c['load']}, track {track}{' (oracle)' if track == 'state' else ''}, "
+                f"axle {c['axle']}, {c['load']}, track {track}{' (oracle)' if track == 'state' else ''}"
+                f"{' with the wheelbase preview' if kw.get('preview') else ''}, "
                 f"action {act}{', observing its action' if obs_base else ''}{', passive-twin reward' if twin else ''}"
                 f"{', randomised vehicles (validation: nominal)' if c.get('randomize') else ''}, "
                 f"recipe {c.get('hyperparams_file') or 'default'}")

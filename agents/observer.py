@@ -155,7 +155,7 @@ class KalmanState:
         self.Gb = Jb @ self.Gam / Tc  # bar-rate response to the bar torques over the period
         # measurement model y = C s + Dt tau (+ noise), SI, in observation order
         names = list(u.obs_names)
-        self.meas = [i for i, nm in enumerate(names) if not nm.startswith("damping_")]
+        self.meas = [i for i, nm in enumerate(names) if not nm.startswith(("damping_", "preview_"))]
         self.c_idx = np.array([names.index(f"damping_link{i + 1}") for i in links])
         self.scale = np.asarray(u.obs_scale, float)[self.meas]
         C_min, Dt_min, Dz = self._meas_rows(m, cr_min, [names[i] for i in self.meas], bars, a_c, links)

@@ -10,7 +10,7 @@ from gymnasium import spaces
 from ..model import SEAT_OUTPUTS
 from . import core as _core
 from ._kernel import resolve_kernel
-from .sensing import core_sensor_rms
+from .sensing import core_sensor_rms, preview_layout
 from .core import OBS_CLIP, RideConfig, RideCore
 
 def get_core(cfg: RideConfig, kernel: bool | None = None) -> RideCore:
@@ -67,16 +67,19 @@ class RideFace:
 
     @property
     def obs_names(self) -> list[str]:
-        return list(self.core.obs_names)
+        """Name of every observation entry: the measured ones, ``damping_link{i}``, then with
+        ``preview=True`` the ``preview_...`` entries (envs.sensing.PreviewLine)."""
+        return list(self.core.obs_names) + preview_layout(self.core)[0]
 
     @property
     def obs_scale(self) -> np.ndarray:
-        return self.core.obs_scale.copy()
+        """SI value of 1.0 in each observation entry (NaN: the ``damping_link`` entries)."""
+        return np.concatenate([self.core.obs_scale, preview_layout(self.core)[2]])
 
     @property
     def sensor_rms(self) -> tuple[np.ndarray, np.ndarray]:
         """(noise rms, bias rms) in SI of each measured observation entry (the first
-        ``len(obs_names) - len(links)``): the ``sensors`` track's datasheet values times
+        ``len(obs_names) - len(links)`` without preview; the preview entries repeat their sources): the ``sensors`` track's datasheet values times
         ``sensor_noise`` / ``sensor_bias`` (:mod:`torsioride_env.envs.sensing`); zeros on the
         oracle ``state`` track."""
         noise, bias = core_sensor_rms(self.core)
@@ -99,6 +102,9 @@ def make_spaces(core: RideCore):
     act = spaces.Box(-1.0, 1.0, (core.nl,), np.float32)
     hi = np.full(core.n_obs, OBS_CLIP, dtype=np.float32)
     hi[core.n_meas:] = 1.0
+    n_prev = len(preview_layout(core)[0])
+    if n_prev:
+        hi = np.concatenate([hi, np.full(n_prev, OBS_CLIP, dtype=np.float32)])
     obs = spaces.Box(-hi, hi, dtype=np.float32)
     return act, obs
 

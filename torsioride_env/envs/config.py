@@ -19,6 +19,8 @@ OBS_MODES = ("sensors", "state")
 #: most internal steps per control period (control_period / dt): the fused step's matrices grow
 #: as its square and their build as its cube (64: 34 s and 600 MB; 20: ~3 s)
 N_SUB_MAX = 20
+#: most preview points (``preview_points``)
+PREVIEW_POINTS_MAX = 64
 
 
 def _num(name, value, lo=None, hi=None, lo_open=False, allowed=""):
@@ -68,6 +70,8 @@ class RideConfig:
     sensor_noise: float = 1.0
     sensor_bias: float = 1.0
     sensor_delay: int = 1
+    preview: bool = False
+    preview_points: int = 8
 
     def __post_init__(self):
         if self.axle not in AXLES:
@@ -134,6 +138,17 @@ class RideConfig:
         if isinstance(dl, bool) or not isinstance(dl, (int, float)) or dl != int(dl) or not 0 <= dl <= 10:
             raise ValueError(f"sensor_delay must be an integer number of control steps in [0, 10], got {dl!r}")
         set_("sensor_delay", int(dl))
+        # preview of the rear axle's terrain (envs.sensing.PreviewLine): the front-axle sensors' history
+        if not isinstance(self.preview, (bool, np.bool_)):
+            raise ValueError(f"preview must be True or False, got {self.preview!r}")
+        set_("preview", bool(self.preview))
+        k = self.preview_points
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= PREVIEW_POINTS_MAX:
+            raise ValueError(f"preview_points must be an integer in [1, {PREVIEW_POINTS_MAX}], got {k!r}")
+        set_("preview_points", int(k))
+        if self.preview and (self.axle != "both" or self.obs_mode != "sensors"):
+            raise ValueError("preview=True adds the front-axle sensors' history to the observation: it needs "
+                             f"axle='both' and obs_mode='sensors', got axle={self.axle!r}, obs_mode={self.obs_mode!r}")
 
     @property
     def lag_weights(self) -> tuple[float, float]:

@@ -28,6 +28,17 @@ control instant; at reset the delay line is filled with the reset measurement). 
 actuator model give) are exact.  Observation = clip(scaled delayed value + (bias + noise) / scale,
 -10, 10).
 
+Preview (``preview=True``, axle ``both``; issue 13).  The rear axle meets the front axle's track
+``tau = wheelbase / v`` later (2.45 s at 5 km/h with the 3.4 m wheelbase).  :class:`PreviewLine`
+keeps the history of the front axle's measured entries (``axle_acc``, ``bar_rot``, ``bar_rate`` of
+links 1 and 2, exactly as the observation gave them: noisy, biased, delayed) and appends, after
+the ``damping_link`` entries, ``preview_points`` = K samples of each: entry
+``preview_{name}_{k}`` (k = 1..K) is ``name`` as observed ``d_k = round(k tau / (K Tc))`` control
+steps ago, i.e. what the front axle measured where the rear axle will be in ``tau - d_k Tc`` s
+(``k = K``: about where it is now).  Same scale as the source entry.  At reset the history is filled
+with the reset observation (the pre-roll is not recorded), so the preview carries information only
+after ``d_k`` steps of the episode.
+
 ``sensor_noise`` and ``sensor_bias`` multiply the noise and the bias rms (0: none); all randomness
 comes from the vehicle's seeded Generator (``reset(seed=...)``: the terrain first, then the bias,
 then the noise, in blocks of NOISE_BLOCK control steps).  The same Python arithmetic runs after
@@ -145,3 +156,72 @@ def sensor_line(core, rows: int) -> SensorLine:
     noise, bias = core_sensor_rms(core)
     return SensorLine(rows, core.obs_scale[:nm], noise, bias, cfg.sensor_delay, OBS_CLIP)
 
+
+
+#: front-axle measured signals the preview records (links 1 and 2)
+PREVIEW_SIGNALS = ("axle_acc", "bar_rot", "bar_rate")
+
+
+def preview_delays(cfg, wheelbase: float) -> np.ndarray:
+    """Delays (control steps, ascending, >= 1) of the K = ``cfg.preview_points`` preview samples:
+    ``round(k tau / (K Tc))``, ``tau = wheelbase / v`` (m, m/s)."""
+    from ..terrain import kmh_to_ms
+
+    K = cfg.preview_points
+    tau_steps = wheelbase / kmh_to_ms(cfg.speed_kmh) / cfg.control_period
+    return np.maximum(np.rint(np.arange(1, K + 1) * tau_steps / K).astype(np.int64), 1)
+
+
+class PreviewLine:
+    """History of ``src`` observation columns of ``rows`` vehicles; :meth:`reset` and :meth:`step`
+    return the preview entries (len(rows), len(delays) x len(src)), ordered source-major
+    (all delays of the first source, then the next)."""
+
+    def __init__(self, rows: int, src, delays):
+        self.src = np.asarray(src, np.int64)
+        self.delays = np.asarray(delays, np.int64)
+        self.depth = int(self.delays.max()) + 1
+        self.n = len(self.src) * len(self.delays)
+        self.hist = np.zeros((rows, self.depth, len(self.src)), np.float32)
+        self.head = np.zeros(rows, np.int64)  # slot of the newest sample
+
+    def reset(self, rows, obs: np.ndarray) -> np.ndarray:
+        rows = np.asarray(rows)
+        self.hist[rows] = obs[:, None, self.src]
+        self.head[rows] = 0
+        return self._read(rows)
+
+    def step(self, rows, obs: np.ndarray) -> np.ndarray:
+        rows = np.asarray(rows)
+        h = (self.head[rows] + 1) % self.depth
+        self.hist[rows, h] = obs[:, self.src]
+        self.head[rows] = h
+        return self._read(rows)
+
+    def _read(self, rows) -> np.ndarray:
+        slots = (self.head[rows][:, None] - self.delays[None, :]) % self.depth  # (R, K)
+        vals = self.hist[rows[:, None], slots]  # (R, K, n_src)
+        return np.ascontiguousarray(np.swapaxes(vals, 1, 2)).reshape(len(rows), self.n)
+
+
+def preview_layout(core) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """(names, source columns, scales, delays) of the preview entries of ``core`` (empty without
+    ``preview``)."""
+    cfg = core.cfg
+    if not cfg.preview:
+        return [], np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64)
+    names = list(core.obs_names)
+    src = [names.index(f"{g}_link{i}") for g in PREVIEW_SIGNALS for i in (1, 2)]
+    delays = preview_delays(cfg, core.params.wheelbase)
+    K = len(delays)
+    pnames = [f"preview_{names[j]}_{k}" for j in src for k in range(1, K + 1)]
+    scale = np.repeat(np.asarray(core.obs_scale, float)[src], K)
+    return pnames, np.asarray(src, np.int64), scale, delays
+
+
+def preview_line(core, rows: int) -> PreviewLine | None:
+    """A fresh :class:`PreviewLine` for ``rows`` vehicles of ``core`` (None without ``preview``)."""
+    if not core.cfg.preview:
+        return None
+    _, src, _, delays = preview_layout(core)
+    return PreviewLine(rows, src, delays)

@@ -8,7 +8,7 @@ import gymnasium as gym
 from ._blas import blas_limited
 from .core import DEFAULT_CT_RANGE, RideConfig
 from ._common import RideFace, get_core, info_arrays, info_row, make_spaces, post_info_row
-from .sensing import sensor_line
+from .sensing import preview_line, sensor_line
 
 
 def check_spec_steps(spec, cfg: RideConfig, max_episode_steps=None):
@@ -152,6 +152,8 @@ class TorsioRideEnv(RideFace, gym.Env):
     | ``obs_mode`` | str | ``"sensors"`` | ``"sensors"`` (realistic) or ``"state"`` (oracle) |
     | ``sensor_noise``, ``sensor_bias`` | float | 1.0 | multiples of the datasheet noise / bias rms (sensors track), [0, 100] |
     | ``sensor_delay`` | int | 1 | measurement delay of the sensors track, control steps, 0-10 |
+    | ``preview`` | bool | False | append the front axle's measured history (``preview_...`` entries, envs/sensing.py): what the rear axle meets wheelbase/v later; axle ``both``, sensors track |
+    | ``preview_points`` | int | 8 | preview samples per front signal, spread evenly over the last wheelbase/v, 1-64 |
     | ``a_ref`` | float | 1.0 | reference acceleration of the reward, m/s^2 |
     | ``w_rot``, ``w_travel``, ``w_rate`` | float | 0.0 | weights of the optional reward terms |
     | ``end_stops`` | bool | True | elastic end stops on the torsion bars (``data/end_stops.toml``; docs/model.md "End stops") |
@@ -171,7 +173,7 @@ class TorsioRideEnv(RideFace, gym.Env):
                  dt=0.005, episode_s=30.0, preroll_s=5.0, ct_range=DEFAULT_CT_RANGE, actuator_lag=0.015,
                  obs_mode="sensors", a_ref=1.0, w_rot=0.0, w_travel=0.0, w_rate=0.0, render_mode=None,
                  kernel=None, end_stops=True, stop_clearance=None, params_seed=None, params_spread=0.15,
-                 sensor_noise=1.0, sensor_bias=1.0, sensor_delay=1):
+                 sensor_noise=1.0, sensor_bias=1.0, sensor_delay=1, preview=False, preview_points=8):
         self.config = RideConfig(axle=axle, load=load, speed_kmh=speed_kmh, roughness=roughness,
                                  control_period=control_period, dt=dt, episode_s=episode_s, preroll_s=preroll_s,
                                  ct_range=tuple(ct_range) if np.ndim(ct_range) == 1 else ct_range,
@@ -179,7 +181,8 @@ class TorsioRideEnv(RideFace, gym.Env):
                                  w_travel=w_travel, w_rate=w_rate, end_stops=end_stops,
                                  stop_clearance=stop_clearance, params_seed=params_seed,
                                  params_spread=params_spread,
-                                 sensor_noise=sensor_noise, sensor_bias=sensor_bias, sensor_delay=sensor_delay)
+                                 sensor_noise=sensor_noise, sensor_bias=sensor_bias, sensor_delay=sensor_delay,
+                                 preview=preview, preview_points=preview_points)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
@@ -191,6 +194,7 @@ class TorsioRideEnv(RideFace, gym.Env):
         self._a2 = np.zeros((2, self.core.nl), dtype=np.float32)  # the action of the vehicle and its dummy row
         self._renderer = None  # render.RideRenderer (rgb_array mode), made at the first reset
         self._sensors = sensor_line(self.core, 1)  # noise, bias, delay of the "sensors" track (envs.sensing)
+        self._preview = preview_line(self.core, 1)  # the front-axle history (preview=True; envs.sensing)
 
     # ------------------------------------------------------------------ public helpers
     def passive_action(self) -> np.ndarray:
@@ -255,6 +259,8 @@ class TorsioRideEnv(RideFace, gym.Env):
         self._last = out[0].copy()
         obs = core.observe(out[:1], self._st.c_app[:1])
         self._sensors.reset([0], [self.np_random], obs)
+        if self._preview is not None:
+            obs = np.hstack([obs, self._preview.reset([0], obs)])
         if self.render_mode is not None:  # the seat trace starts with the episode
             if self._renderer is None:
                 from .render import RideRenderer
@@ -282,6 +288,8 @@ class TorsioRideEnv(RideFace, gym.Env):
             obs = core.observe(out[:1], st.c_app[:1])
             reward = float(reward[0])
         self._sensors.step([0], obs[:1])
+        if self._preview is not None:
+            obs = np.hstack([obs[:1], self._preview.step([0], obs[:1])])
         self._last = out[0].copy()
         if self._renderer is not None:
             self._renderer.record(info["episode_time"], info["seat_acc"])

@@ -10,7 +10,7 @@ from gymnasium.vector.utils import batch_space
 from ._blas import blas_limited
 from .core import RideConfig
 from ._common import RideFace, get_core, info_arrays, make_spaces, post_info, row_seeds, with_masks
-from .sensing import sensor_line
+from .sensing import preview_line, sensor_line
 from .torsioride import check_action, check_spec_steps
 
 
@@ -64,6 +64,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         self._started = False
         self._out_last = np.zeros((self._st.x.shape[0], self.core.O.shape[1]))
         self._sensors = sensor_line(self.core, self.num_envs)  # noise, bias, delay of the "sensors" track
+        self._preview = preview_line(self.core, self.num_envs)  # the front-axle history (preview=True)
         self._obs_last = None  # the last observation returned (kept for rows a masked reset leaves alone)
 
     def passive_action(self) -> np.ndarray:
@@ -98,14 +99,17 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         self._started = True
         self._si = None
         obs, info = self._result_obs_info(self._out_last, None)
-        self._sensed(obs, rows, None)
+        obs = self._sensed(obs, rows, None)
         return obs, info
 
-    def _sensed(self, obs, reset_rows, step_rows) -> None:
-        """Sensor noise, bias and delay (envs.sensing) on the clean observation ``obs`` (in place):
-        rows ``reset_rows`` start an episode, rows ``step_rows`` stepped; the other rows keep the
-        observation they had."""
-        sl = self._sensors
+    def _sensed(self, obs, reset_rows, step_rows) -> np.ndarray:
+        """Sensor noise, bias and delay (envs.sensing) on the clean observation ``obs`` (in place),
+        and the preview entries appended (``preview=True``): rows ``reset_rows`` start an episode,
+        rows ``step_rows`` stepped; the other rows keep the observation they had.  Returns the
+        observation."""
+        sl, pv = self._sensors, self._preview
+        n0 = obs.shape[1]
+        ext = None if pv is None else np.empty((obs.shape[0], n0 + pv.n), np.float32)
         for rows, is_reset in ((reset_rows, True), (step_rows, False)):
             if rows is None or not len(rows):
                 continue
@@ -120,6 +124,11 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
                 sl.step(rows, sub)
             if sub is not obs:
                 obs[rows] = sub
+            if pv is not None:
+                ext[rows, :n0] = sub
+                ext[rows, n0:] = pv.reset(rows, sub) if is_reset else pv.step(rows, sub)
+        if ext is not None:
+            obs = ext
         if self._obs_last is not None:
             keep = np.ones(self.num_envs, bool)
             for rows in (reset_rows, step_rows):
@@ -127,6 +136,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
                     keep[np.asarray(rows, dtype=int)] = False
             obs[keep] = self._obs_last[keep]
         self._obs_last = obs.copy()
+        return obs
 
     def _result_obs_info(self, out_step, terms, reset_rows=None):
         core, st = self.core, self._st
@@ -187,7 +197,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
             out_full[1:] = out_full[:1]
         self._si = {"power": power, "lift": lift}
         obs, info = self._result_obs_info(out_full, terms, reset_rows)
-        self._sensed(obs, reset_rows, step_rows)
+        obs = self._sensed(obs, reset_rows, step_rows)
         terminated = np.zeros(N, dtype=bool)
         truncated = self._truncated()
         truncated[reset_rows] = False
@@ -202,7 +212,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         out, si = core.advance(st, actions if N > 1 else np.vstack([actions, actions]), check=False)
         obs, met = core.post(out, st, si)
         obs = obs[:N]
-        self._sensed(obs, None, self._all_rows)
+        obs = self._sensed(obs, None, self._all_rows)
         info = post_info(core, out, st, si, met, N)
         self._si = None
         terminated = np.zeros(N, dtype=bool)
