@@ -125,3 +125,38 @@ def test_preview_lqg_uses_the_front_history_and_beats_lqg():
     finally:
         venv.close()
     assert np.all(res["preview_lqg"] < res["lqg"]), res
+
+
+def test_preview_recipe_trains_and_its_policy_is_evaluated_with_the_preview(tmp_path, capsys):
+    """The shipped preview recipe, shrunk: train.py trains it (residual over preview_lqg, preview
+    observation), and evaluate.py runs the policy on a preview environment (its trained option)
+    while the built-in controllers keep the plain one."""
+    import json
+
+    import yaml
+
+    from agents.evaluate_cli import main as evaluate
+    from agents.train_cli import main as train
+
+    src = yaml.safe_load(open("agents/hyperparams/preview/sac_preview.yml"))
+    entry = src["TorsioRide-v0"]
+    assert entry["env_kwargs"]["preview"] is True
+    assert entry["env_wrapper"][0]["torsioride_env.wrappers.ResidualAction"]["base"] == "preview_lqg"
+    entry.update(n_timesteps=300, n_envs=2, learning_starts=100, buffer_size=2000, batch_size=32,
+                 policy_kwargs="dict(net_arch=[16, 16])", callback=[{"agents.callbacks.InitActorOutput": {"zero_mean": True}}])
+    yml = tmp_path / "pv.yml"
+    yml.write_text(yaml.safe_dump({"TorsioRide-v0": entry, "train.py": {"eval_freq": 200, "n_eval_episodes": 1}}))
+    out = tmp_path / "run"
+    rc = train(["--hyperparams", str(yml), "--out", str(out), "--axle", "both", "--episode-s", "1",
+                "--final-episodes", "1", "--no-progress"], prog="train.py")
+    so = capsys.readouterr().out
+    assert rc == 0 and "with the wheelbase preview" in so and "residual over preview_lqg" in so
+    cfg = json.loads((out / "config.json").read_text())
+    n_plain = len(TorsioRideEnv().obs_names)
+    assert cfg["spaces"]["observation_space"]["shape"] == [n_plain + 48 + 4]  # + preview + the law's action
+    js = tmp_path / "ev.json"
+    rc = evaluate(["--axle", "both", "--policy", str(out), "--controller", "lqg,preview_lqg", "--episodes", "1",
+                   "--episode-s", "2", "--json", str(js)], prog="evaluate.py")
+    assert rc == 0, capsys.readouterr()
+    res = json.loads(js.read_text())
+    assert {"policy", "lqg", "preview_lqg"} <= set(res["controllers"])
