@@ -13,6 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 AXLES = ("front", "rear", "both")
 CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed", "clipped_lqr", "lqg")
+PREVIEW = ("preview_lqg",)  # the wheelbase-preview baseline (agents/preview.py): a built-in, not a classic law
 
 
 def run(script, *args, timeout=300):
@@ -88,7 +89,7 @@ def test_evaluate_all_controllers_every_axle(axle, tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     d = json.loads((tmp_path / "r.json").read_text())
     assert set(d) >= {"controllers", "config"}
-    names = {"passive", "best_constant", *CLASSIC}
+    names = {"passive", "best_constant", *CLASSIC, *PREVIEW}
     assert set(d["controllers"]) == names
     for name, r in d["controllers"].items():
         for k in ("A8", "a_v", "weighted", "unweighted", "A8_change_pct", "damper_power_rms", "travel_rms"):
