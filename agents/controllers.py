@@ -318,10 +318,11 @@ def comfort_lqr_gain(cr, bars, rho: float) -> np.ndarray:
     return (Bu.T @ P) / rho
 
 
-def comfort_lqr_gain_terrain(cr, bars, rho: float, a_c: float) -> np.ndarray:
-    """LQR gain (len(bars) x (ns + 4)) of :func:`comfort_lqr_gain` on the model augmented with
-    the terrain elevations under the tires as states, z' = -a_c z (the deterministic part of the
-    shaping filter of agents.observer): the law's feedback on [x, z]."""
+def comfort_lqr_terrain(cr, bars, rho: float, a_c: float):
+    """(A, Bu, G, P, K) of the LQR of :func:`comfort_lqr_gain` on the model augmented with the
+    terrain elevations under the tires as states, z' = -a_c z + eta (the shaping filter of
+    agents.observer; G: where the white eta enters, [B_zdot; I]); P the CARE solution, K the gain
+    (len(bars) x (ns + 4)), u = -K [x, z]."""
     from scipy.linalg import solve_continuous_are
 
     ns = cr.A.shape[0]
@@ -330,10 +331,18 @@ def comfort_lqr_gain_terrain(cr, bars, rho: float, a_c: float) -> np.ndarray:
     A[:ns, ns:] = cr.B[:, :4] - a_c * cr.B[:, 4:8]
     A[ns:, ns:] = -a_c * np.eye(4)
     Bu = np.vstack([cr.B[:, 8 + np.asarray(bars)], np.zeros((4, len(bars)))])
+    G = np.vstack([cr.B[:, 4:8], np.eye(4)])
     Q = np.zeros((ns + 4, ns + 4))
     Q[:ns, :ns] = comfort_q(cr)
     P = solve_continuous_are(A, Bu, Q, rho * np.eye(len(bars)))
-    return (Bu.T @ P) / rho
+    return A, Bu, G, P, (Bu.T @ P) / rho
+
+
+def comfort_lqr_gain_terrain(cr, bars, rho: float, a_c: float) -> np.ndarray:
+    """LQR gain (len(bars) x (ns + 4)) of :func:`comfort_lqr_gain` on the model augmented with
+    the terrain elevations under the tires as states (:func:`comfort_lqr_terrain`): the law's
+    feedback on [x, z]."""
+    return comfort_lqr_terrain(cr, bars, rho, a_c)[4]
 
 
 class ClippedLQR(Controller):

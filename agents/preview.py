@@ -39,34 +39,18 @@ memoryless policies).
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_are
+from scipy.linalg import expm
 
 from torsioride_env.params import load_params
 from torsioride_env.terrain import kmh_to_ms
 
-from .controllers import ClippedLQR, comfort_q
-
-
-def _augmented_lqr(cr, bars, rho: float, a_c: float):
-    """(A, Bu, G, P, K) of the LQR of ``lqg`` on ``[x, z]`` (agents.controllers.comfort_lqr_gain_terrain)."""
-    ns = cr.A.shape[0]
-    A = np.zeros((ns + 4, ns + 4))
-    A[:ns, :ns] = cr.A
-    A[:ns, ns:] = cr.B[:, :4] - a_c * cr.B[:, 4:8]
-    A[ns:, ns:] = -a_c * np.eye(4)
-    Bu = np.vstack([cr.B[:, 8 + np.asarray(bars)], np.zeros((4, len(bars)))])
-    G = np.vstack([cr.B[:, 4:8], np.eye(4)])
-    Q = np.zeros((ns + 4, ns + 4))
-    Q[:ns, :ns] = comfort_q(cr)
-    P = solve_continuous_are(A, Bu, Q, rho * np.eye(len(bars)))
-    K = (Bu.T @ P) / rho
-    return A, Bu, G, P, K
+from .controllers import ClippedLQR, comfort_lqr_terrain
 
 
 def preview_gains(cr, bars, rho: float, a_c: float, h: float, J: int) -> tuple[np.ndarray, np.ndarray]:
     """(K, F): the LQR gain on [x, z] (nb x (ns + 4)) and the preview gains F (J + 1, nb, 2) of
     the rear tracks' elevations ``z_r(t + j h)``, j = 0 .. J (module docstring)."""
-    A, Bu, G, P, K = _augmented_lqr(cr, bars, rho, a_c)
+    A, Bu, G, P, K = comfort_lqr_terrain(cr, bars, rho, a_c)
     Ac_t = (A - Bu @ K).T
     n = Ac_t.shape[0]
     M = np.zeros((3 * n, 3 * n))  # e^M holds G1 and G2 (blocks 1-2 and 1-3)

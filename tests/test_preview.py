@@ -74,14 +74,15 @@ def test_preview_gains_equal_the_closed_form_integrals_for_a_constant_and_a_ramp
     from torsioride_env.params import load_params
     from torsioride_env.simulate import ContinuousRide
 
-    from agents.preview import _augmented_lqr, preview_gains
+    from agents.controllers import comfort_lqr_terrain
+    from agents.preview import preview_gains
 
     m = assemble(load_params("unloaded"), "both")
     cr = ContinuousRide.build(m)
     bars = np.arange(8)
     rho, a_c, h, J = 3e-8, 0.05, 0.01, 120
     K, F = preview_gains(cr, bars, rho, a_c, h, J)
-    A, Bu, G, P, K2 = _augmented_lqr(cr, bars, rho, a_c)
+    A, Bu, G, P, K2 = comfort_lqr_terrain(cr, bars, rho, a_c)
     assert np.array_equal(K, K2)
     At = (A - Bu @ K).T
     n, T = len(At), J * h
