@@ -397,11 +397,12 @@ class ClippedLQR(Controller):
         self.src.commanded(ct)
         return self.to_action(ct)
 
-    def law(self, x):
-        """Clipped damping per link (N m s/rad) of the state x = [q, qd] (..., 2n)."""
+    def law(self, x, ff=0.0):
+        """Clipped damping per link (N m s/rad) of the state x = [q, qd] (..., 2n) (with the
+        estimator: [q, qd, z]); ``ff``: extra requested bar torques (agents.preview's feedforward)."""
         n = self.model.n
         w = x[..., n:2 * n] @ self.Jt.T  # bar rates (..., nb)
-        T = self.ct_nom * w - x @ self.K.T  # requested bar torques
+        T = self.ct_nom * w - x @ self.K.T + ff  # requested bar torques
         sh = w.shape[:-1] + (-1, 2)
         num = (T * w).reshape(sh).sum(-1)
         den = (w * w).reshape(sh).sum(-1) + 1e-30

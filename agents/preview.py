@@ -123,13 +123,3 @@ class PreviewLQG(ClippedLQR):
         ct = self.law(rows, ff)
         self.src.commanded(ct)
         return self.to_action(ct).reshape(s.shape[:-1] + (-1,))
-
-    def law(self, x, ff=0.0):
-        """Clipped damping per link of the state x = [q, qd, z] with the feedforward torques ``ff``."""
-        n = self.model.n
-        w = x[..., n:2 * n] @ self.Jt.T
-        T = self.ct_nom * w - x @ self.K.T + ff
-        sh = w.shape[:-1] + (-1, 2)
-        num = (T * w).reshape(sh).sum(-1)
-        den = (w * w).reshape(sh).sum(-1) + 1e-30
-        return np.clip(num / den, self.lo, self.hi)
