@@ -44,7 +44,7 @@ from scipy.linalg import expm
 from torsioride_env.params import load_params
 from torsioride_env.terrain import kmh_to_ms
 
-from .controllers import ClippedLQR, comfort_lqr_terrain
+from .controllers import ClippedLQR, comfort_lqr_terrain, env_config
 
 
 def preview_gains(cr, bars, rho: float, a_c: float, h: float, J: int) -> tuple[np.ndarray, np.ndarray]:
@@ -83,8 +83,6 @@ class PreviewLQG(ClippedLQR):
 
         super().__init__(env, rho=rho, estimator=True)
         self.name = "preview_lqg"
-        from .controllers import env_config
-
         cfg, m = env_config(env).config, self.model
         h = float(cfg.control_period)
         # the nominal geometry (params.perturbed_params changes masses, stiffnesses, damping, not lengths)
@@ -94,7 +92,16 @@ class PreviewLQG(ClippedLQR):
         K, self.F = preview_gains(ContinuousRide.build(m), bars, self.rho, self.src.a_c, h, self.J)
         n = m.n
         assert np.allclose(np.hstack([K[:, :2 * n], K[:, -4:]]), self.K)  # the same LQR as lqg's
-        self.lag = self.tau / h  # history steps back to the rear tracks' present
+        # z_r(t + j h) = zf_hat(t - (lag - j) h), linear between the history's samples: fold the
+        # interpolation into gains on the history itself, H (D, nb, 2), oldest first
+        lag = self.tau / h
+        self.D = D = int(np.ceil(lag)) + 1
+        back = lag - np.arange(self.J + 1)  # steps back from the newest sample
+        i0 = np.floor(back).astype(int)
+        w = back - i0
+        self.H = np.zeros((D, len(bars), 2))
+        np.add.at(self.H, D - 1 - i0, (1 - w)[:, None, None] * self.F)
+        np.add.at(self.H, np.maximum(D - 2 - i0, 0), w[:, None, None] * self.F)
         self.hist = None
 
     def describe(self):
@@ -108,18 +115,11 @@ class PreviewLQG(ClippedLQR):
         s = self.src(obs)  # (..., 2n + 4): [q, qd, z]
         rows = s.reshape(-1, s.shape[-1])
         zf = rows[:, -4:-2]
-        D = int(np.ceil(self.lag)) + 1
         if self.hist is None or self.hist.shape[1] != rows.shape[0]:
-            self.hist = np.repeat(zf[None], D, axis=0)  # (D, N, 2), newest last
+            self.hist = np.repeat(zf[None], self.D, axis=0)  # (D, N, 2), newest last
         else:
             self.hist = np.concatenate([self.hist[1:], zf[None]])
-        # z_r(t + j h) = zf_hat(t - (lag - j) h): fractional index back from the newest sample
-        back = self.lag - np.arange(self.J + 1)
-        i0 = np.floor(back).astype(int)
-        w = back - i0
-        newest = D - 1
-        zr = (1 - w)[:, None, None] * self.hist[newest - i0] + w[:, None, None] * self.hist[np.maximum(newest - i0 - 1, 0)]
-        ff = np.einsum("jbk,jnk->nb", self.F, zr)
+        ff = np.einsum("dbk,dnk->nb", self.H, self.hist)
         ct = self.law(rows, ff)
         self.src.commanded(ct)
         return self.to_action(ct).reshape(s.shape[:-1] + (-1,))

@@ -79,7 +79,8 @@ class RideFace:
     @property
     def sensor_rms(self) -> tuple[np.ndarray, np.ndarray]:
         """(noise rms, bias rms) in SI of each measured observation entry (the first
-        ``len(obs_names) - len(links)`` without preview; the preview entries repeat their sources): the ``sensors`` track's datasheet values times
+        ``len(obs_names) - len(links)`` without preview; a preview entry has its source's): the
+        ``sensors`` track's datasheet values times
         ``sensor_noise`` / ``sensor_bias`` (:mod:`torsioride_env.envs.sensing`); zeros on the
         oracle ``state`` track."""
         noise, bias = core_sensor_rms(self.core)
