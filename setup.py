@@ -5,9 +5,9 @@ that speeds up the batched environment; ``optional=True``: without a C compiler 
 still succeeds and the environment uses its numpy implementation of the same arithmetic
 (``torsioride_env.envs.core.HAVE_KERNEL`` tells which one runs)."""
 
-from setuptools import Extension, setup
-
 import sys
+
+from setuptools import Extension, setup
 
 # no fused multiply-add contraction: the kernels repeat the Python-float arithmetic of a single
 # environment operation by operation (bit-identical results; FMA is baseline on e.g. aarch64)

@@ -1,9 +1,9 @@
-"""Issue 12 §5: bar travel and end-stop hits per controller, and what the end stops change in A(8).
+"""Bar travel and end-stop hits per controller, and what the end stops change in A(8).
 
     python benchmarks/end_stops.py [--axle both,front,rear] [--controller passive,clipped_lqr]
         [--episodes 16] [--seed 0] [--json PATH]
 
-Every controller runs with ``agents.evaluation.run_episodes`` on the evaluation terrains
+Every controller runs with ``agents.evaluation.episodes.run_episodes`` on the evaluation terrains
 (seeds 10 000 + seed + k, as ``evaluate.py``) twice: with the end stops (the default,
 ``data/end_stops.toml``) and without (``end_stops=False``), on the same terrains.  Units: rotation
 in rad (the chassis-side bar of each suspended link), A(8) in m/s^2 (4 h exposure), changes in %.
@@ -25,8 +25,8 @@ import numpy as np
 
 
 def run(axle: str, names: list[str], seeds: list[int]) -> dict:
-    from agents.controllers import controller_obs_mode, make_controller
-    from agents.evaluation import make_vec_env, run_episodes, summarise
+    from agents.evaluation.episodes import make_vec_env, run_episodes, summarise
+    from torsioride_env.control.registry import controller_obs_mode, make_controller
 
     out = {}
     for name in names:
@@ -58,7 +58,7 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
-    from agents.evaluation import eval_seeds
+    from agents.evaluation.episodes import eval_seeds
 
     seeds = eval_seeds(a.episodes, a.seed)
     res = {}

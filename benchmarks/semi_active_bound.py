@@ -1,4 +1,4 @@
-"""How far can ANY controller acting through the torsion bars reduce A(8)?  (issue 4)
+"""How far can ANY controller acting through the torsion bars reduce A(8)? 
 
     python benchmarks/semi_active_bound.py [--axle front,rear,both] [--load unloaded]
         [--speed-kmh 5] [--rho-decades -14 -4] [--clipped [--clipped-rho R ...] [--clipped-mech]]
@@ -57,7 +57,7 @@ The passive damper torque is ~1.1 kN m rms per bar (Ct_nom x bar rate).
    torque T = ct_nom r + u_a (Gt convention: the damper torque of a bar is +Ct * rate in ``tau``,
    see simulate.py), Ct = clip((T . r) / (r . r), Ct_min, Ct_max) (least-squares fit over the
    link's two bars; a non-dissipative request gives Ct_min).  Evaluated with
-   ``agents.evaluation.run_episodes`` on seeds 10000 + k, default 30 s episodes.
+   ``agents.evaluation.episodes.run_episodes`` on seeds 10000 + k, default 30 s episodes.
 """
 
 from __future__ import annotations
@@ -78,12 +78,11 @@ from scipy.linalg import block_diag, solve_continuous_are
 from scipy.optimize import least_squares
 
 from torsioride_env import iso2631, spectral, terrain
+from torsioride_env.control.lqr import comfort_lqr_gain, comfort_q
 from torsioride_env.envs.config import DEFAULT_CT_RANGE
 from torsioride_env.model import assemble
 from torsioride_env.params import load_params
 from torsioride_env.simulate import ContinuousRide
-
-from agents.controllers import comfort_lqr_gain, comfort_q
 
 AXES = ("x", "y", "z", "roll", "pitch")
 KW = np.array(iso2631.COMFORT_WEIGHTS)  # a_v^2 weights of x, y, z
@@ -285,12 +284,12 @@ def clipped_eval(axle, load, speed_kmh, gains, plant, episodes, seed0=10000):
     """Clipped-optimal semi-active laws from LQR gains, run in TorsioRide-v0 (module doc, 3).
 
     ``gains``: {name: K (na x ns)}; the passive action is run as well.  Returns
-    {name: agents.evaluation.summarise(...)}."""
+    {name: agents.evaluation.episodes.summarise(...)}."""
     import gymnasium as gym
 
     import torsioride_env  # noqa: F401
-    from agents.controllers import passive
-    from agents.evaluation import summarise
+    from agents.evaluation.episodes import summarise
+    from torsioride_env.control.laws import passive
 
     res = {}
     for name, K_full in [("passive", None)] + list(gains.items()):

@@ -22,13 +22,13 @@ default threads and pinned back to back, in alternating order), and each figure 
 its windows.  Interleaving makes the ratios robust to a (virtual)
 machine whose speed drifts during the run: every figure sees the same spells of slowness."""
 
-import os
 import argparse
 import json
+import os
 import time
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 
 import torsioride_env  # noqa: F401  (registers TorsioRide-v0)
 
@@ -72,7 +72,7 @@ def _thread_env() -> str:
 
 def _round(rnd, args, envs, venvs, left, per_step, runs):
     """One window of every environment; each TorsioRide env with default threads and pinned back
-    to back, the order alternating between rounds (a drifting machine load hits both alike)."""
+    to back, the order alternating between rounds (a drift of the machine's speed hits both alike)."""
     from threadpoolctl import threadpool_limits
 
     runs["cart"].append(_time_single(envs["cart"], args.seconds))
@@ -113,6 +113,7 @@ def main(argv=None):
     if args.repeat < 1 or args.seconds <= 0:
         ap.error("--repeat must be >= 1 and --seconds > 0")
     from threadpoolctl import threadpool_info
+
     from torsioride_env.envs.core import HAVE_KERNEL
 
     kernel = HAVE_KERNEL and not args.numpy

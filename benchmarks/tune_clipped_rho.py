@@ -1,9 +1,9 @@
-"""Choose ``agents.controllers.CLIPPED_LQR_RHO``: the clipped-optimal LQR law over an rho grid.
+"""Choose ``torsioride_env.control.lqr.CLIPPED_LQR_RHO``: the clipped-optimal LQR law over an rho grid.
 
     python benchmarks/tune_clipped_rho.py [--axle front,rear,both] [--load unloaded]
         [--rho 1e-9 3e-9 1e-8 3e-8 1e-7] [--episodes 3] [--seed0 20000] [--json PATH]
 
-Runs ``agents.controllers.ClippedLQR(env, rho)`` (the shipped controller, "state" observation)
+Runs ``torsioride_env.control.lqr.ClippedLQR(env, rho)`` (the shipped controller, "state" observation)
 and the passive suspension in the native vector env on the TUNING terrains ``seed0 .. seed0 +
 episodes - 1`` (default 20000-20002; the evaluation terrains of evaluate.py are 10000 + k, never
 used here) and prints A(8) (m/s^2, rms over the episodes) and its change against passive for
@@ -17,8 +17,9 @@ import json
 import sys
 import time
 
-from agents.controllers import CLIPPED_LQR_RHO, ClippedLQR, passive
-from agents.evaluation import make_vec_env, run_episodes, summarise
+from agents.evaluation.episodes import make_vec_env, run_episodes, summarise
+from torsioride_env.control.laws import passive
+from torsioride_env.control.lqr import CLIPPED_LQR_RHO, ClippedLQR
 
 
 def main(argv=None) -> int:

@@ -1,9 +1,9 @@
-"""Choose ``agents.mpc.HORIZON``: the semi-active MPC over a horizon grid, against its N = 1 form.
+"""Choose ``torsioride_env.control.mpc.HORIZON``: the semi-active MPC over a horizon grid, against its N = 1 form.
 
     python benchmarks/tune_mpc.py [--axle front,rear,both] [--track sensors,state]
         [--horizon 1 2 3 5] [--episodes 4] [--seed0 20000] [--json PATH]
 
-Runs ``agents.mpc.SemiActiveMPC(env, horizon=N)`` (the shipped controller) and the law it extends
+Runs ``torsioride_env.control.mpc.SemiActiveMPC(env, horizon=N)`` (the shipped controller) and the law it extends
 (``lqg`` on the sensors track, ``clipped_lqr`` on the oracle state track; N = 1 is that law) in
 the native vector env on the TUNING terrains ``seed0 .. seed0 + episodes - 1`` (default
 20000-20003; the evaluation terrains of evaluate.py are 10000 + k, never used here), and prints
@@ -20,9 +20,9 @@ import sys
 import time
 from pathlib import Path
 
-from agents.controllers import make_controller
-from agents.evaluation import make_vec_env, run_episodes, summarise
-from agents.mpc import HORIZON, HORIZONS, SemiActiveMPC
+from agents.evaluation.episodes import make_vec_env, run_episodes, summarise
+from torsioride_env.control.mpc import HORIZON, HORIZONS, SemiActiveMPC
+from torsioride_env.control.registry import make_controller
 
 
 def main(argv=None) -> int:

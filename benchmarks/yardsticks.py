@@ -1,4 +1,4 @@
-"""Yardsticks of issue 12: passive / classic laws / clipped_lqr / mpc / non-causal bound, per terrain.
+"""The yardsticks: passive / classic laws / clipped_lqr / mpc / non-causal bound, per terrain.
 
     python benchmarks/yardsticks.py [--axle front,both] [--episodes 4] [--seed0 10000]
         [--horizon 3] [--bound-seconds 60] [--episode-s 30] [--json PATH]
@@ -7,16 +7,16 @@ Units: A(8) in m/s^2 (4 h exposure), changes in %, gap closed as a fraction, tim
 
 For each axle set-up (unloaded, 5 km/h, the "state" (oracle) track, default actuator lag):
 
-* ``passive``, ``skyhook``, ``add``, ``mixed``, ``clipped_lqr`` and ``mpc`` (:mod:`agents.mpc`,
-  horizon ``--horizon``) are run with ``agents.evaluation.run_episodes`` on the terrain seeds
+* ``passive``, ``skyhook``, ``add``, ``mixed``, ``clipped_lqr`` and ``mpc`` (:mod:`torsioride_env.control.mpc`,
+  horizon ``--horizon``) are run with ``agents.evaluation.episodes.run_episodes`` on the terrain seeds
   ``seed0 + k``;
-* ``bound`` (:mod:`agents.bound`): the best non-causal applied-damping schedule found on each
+* ``bound`` (:mod:`agents.evaluation.bound`): the best non-causal applied-damping schedule found on each
   terrain (L-BFGS-B from the passive and from clipped_lqr's applied schedule, ``--bound-seconds``
   per start), on the environment's exact discrete model with the actuator lag relaxed (a lower
-  estimate for every causal controller on that model, see agents/bound.py);
+  estimate for every causal controller on that model, see agents/evaluation/bound.py);
   ``bound_replay_lag0`` is that schedule replayed in the environment without lag (it must equal
   ``bound``), ``bound_replay`` its lag-inverted actions in the default environment;
-* statistics (:mod:`agents.stats`): mean A(8) with its 95 % bootstrap interval over the terrains,
+* statistics (:mod:`agents.evaluation.stats`): mean A(8) with its 95 % bootstrap interval over the terrains,
   the paired change against passive and the fraction of the passive -> bound gap closed.
 """
 
@@ -45,10 +45,10 @@ def run_axle(axle: str, seeds: list, horizon: int | None, bound_seconds: float, 
     import gymnasium as gym
 
     import torsioride_env  # noqa: F401
-    from agents import bound as B
-    from agents.controllers import make_controller
-    from agents.evaluation import run_episodes, with_time_limit
-    from agents.mpc import SemiActiveMPC
+    from agents.evaluation import bound as B
+    from agents.evaluation.episodes import run_episodes, with_time_limit
+    from torsioride_env.control.mpc import SemiActiveMPC
+    from torsioride_env.control.registry import make_controller
 
     horizon = None if horizon is None else int(horizon)
     kw = with_time_limit(dict(axle=axle, obs_mode="state", episode_s=episode_s))
@@ -75,7 +75,7 @@ def run_axle(axle: str, seeds: list, horizon: int | None, bound_seconds: float, 
                             progress=log)
         bounds.append(res.A8)
         rec.append(res.as_dict())
-        ct_nom = face["model"].ct_bar[P.bars[::2]]
+        ct_nom = face.model.ct_bar[P.bars[::2]]
         acts.append(B.lagged_actions(res.ct, P.ct_min, P.ct_max, ct_nom, lm, le)[0])
         acts0.append(B.lagged_actions(res.ct, P.ct_min, P.ct_max, ct_nom, 0.0, 0.0)[0])
         log(f"  bound seed {s}: A8 {res.A8:.4f} (start {res.start}, {res.seconds:.0f} s, {res.lift_steps} lift-off steps)")
@@ -87,7 +87,7 @@ def run_axle(axle: str, seeds: list, horizon: int | None, bound_seconds: float, 
 
 
 def report(axle: str, out: dict, rng) -> dict:
-    from agents import stats
+    from agents.evaluation import stats
 
     per = out["per_terrain"]
     summ = stats.terrain_summary(per, rng, passive="passive", bound="bound")
@@ -114,7 +114,7 @@ def main(argv=None):
     ap.add_argument("--axle", default="front,both")
     ap.add_argument("--episodes", type=int, default=4)
     ap.add_argument("--seed0", type=int, default=10000)
-    ap.add_argument("--horizon", type=int, default=None, help="MPC horizon (default agents.mpc.HORIZONS of the set-up)")
+    ap.add_argument("--horizon", type=int, default=None, help="MPC horizon (default torsioride_env.control.mpc.HORIZONS of the set-up)")
     ap.add_argument("--bound-seconds", type=float, default=60.0, help="L-BFGS-B time per start and terrain")
     ap.add_argument("--episode-s", type=float, default=30.0)
     ap.add_argument("--json", default=None)

@@ -1,4 +1,4 @@
-"""Agents, train.py and evaluate.py (issue 4).  Fast: the whole file runs in well under 3 minutes."""
+"""Agents, train.py and evaluate.py.  Fast: the whole file runs in well under 3 minutes."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 AXLES = ("front", "rear", "both")
 CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed", "clipped_lqr", "lqg")
-PREVIEW = ("preview_lqg",)  # the wheelbase-preview baseline (agents/preview.py): a built-in, not a classic law
+PREVIEW = ("preview_lqg",)  # the wheelbase-preview baseline (torsioride_env/control/preview.py): a built-in, not a classic law
 
 
 def run(script, *args, timeout=300):
@@ -32,8 +32,8 @@ def assert_clean_error(p):
 # --------------------------------------------------------------------------------------- train.py
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
-    """The CI smoke test of the issue: ``python train.py --axle both --timesteps 2000 --out DIR``.
-    Its cost is measured as the child's CPU time (user + system), which a loaded machine does not
+    """The smoke test of training: ``python train.py --axle both --timesteps 2000 --out DIR``.
+    Its cost is measured as the child's CPU time (user + system), which other processes on the machine do not
     inflate as it does the wall time; the timeout only guards against a hang."""
     import resource
 
@@ -149,7 +149,7 @@ def test_bad_input_evaluate(smoke_run, tmp_path):
 
 # --------------------------------------------------------------------------------------- units
 def test_best_constant_search_beats_nominal():
-    from agents.best_constant import best_constant_ct
+    from torsioride_env.control.best_constant import best_constant_ct
 
     for axle in ("front", "rear"):
         r = best_constant_ct(axle)
@@ -161,7 +161,7 @@ def test_controllers_interface_batch():
     import gymnasium as gym
 
     import torsioride_env  # noqa: F401
-    from agents.controllers import BUILTIN, controller_obs_mode, make_controller
+    from torsioride_env.control.registry import BUILTIN, controller_obs_mode, make_controller
 
     for name in BUILTIN:
         mode = controller_obs_mode(name) or "sensors"
@@ -187,7 +187,8 @@ def test_clipped_lqr_limits():
     import gymnasium as gym
 
     import torsioride_env  # noqa: F401
-    from agents.controllers import ClippedLQR, passive
+    from torsioride_env.control.laws import passive
+    from torsioride_env.control.lqr import ClippedLQR
 
     env = gym.make("TorsioRide-v0", axle="both", obs_mode="state", episode_s=1.0, max_episode_steps=100)
     obs, _ = env.reset(seed=3)
@@ -206,8 +207,8 @@ def test_clipped_lqr_limits():
 
 
 def test_vec_adapter_same_step_autoreset():
-    from agents.evaluation import make_vec_env
-    from agents.vec import GymVectorToSB3
+    from agents.evaluation.episodes import make_vec_env
+    from torsioride_env.sb3 import GymVectorToSB3
 
     v = GymVectorToSB3(make_vec_env(3, axle="front", episode_s=0.05), seed_mode="train", seed=0)
     obs = v.reset()
@@ -226,14 +227,15 @@ def test_vec_adapter_same_step_autoreset():
 
 
 def test_hyperparam_files():
-    from agents.sb3 import ALGOS, load_hyperparams, split_hyperparams
+    from agents.learning.recipes import ALGOS, load_hyperparams, split_hyperparams
 
     for algo in ALGOS:
         kw, run_ = split_hyperparams(load_hyperparams(algo))
         assert "policy" in kw and run_["n_timesteps"] > 0 and run_["n_envs"] >= 1
     # every shipped file (the pretrained agents' recipes too) parses, and every pretrained agent
     # names a file that exists
-    from agents.sb3 import HYPERPARAMS_DIR, PRETRAINED_DIR
+    from agents.learning.recipes import HYPERPARAMS_DIR
+    from agents.runs.paths import PRETRAINED_DIR
 
     files = sorted(HYPERPARAMS_DIR.glob("*.yml"))
     assert len(files) >= len(ALGOS) + 3
@@ -249,7 +251,7 @@ def test_log_ratio_action_parametrisation():
     """u = 0 is the passive damping, u = -1 / +1 the ends of ct_range, equal steps equal factors."""
     import gymnasium as gym
 
-    from agents.sb3 import agent_to_env_action
+    from agents.learning.policies import agent_to_env_action
 
     env = gym.make("TorsioRide-v0", axle="front", preroll_s=0.0)
     u = env.unwrapped
@@ -266,8 +268,8 @@ def test_residual_action_parametrisation():
     """residual:<law>: u = 0 reproduces the classic law, u = +-1 scales its damping by 10**+-0.5."""
     import gymnasium as gym
 
-    from agents.controllers import make_controller
-    from agents.sb3 import RESIDUAL_SPAN, ActionMap
+    from agents.learning.policies import RESIDUAL_SPAN, ActionMap
+    from torsioride_env.control.registry import make_controller
 
     venv = gym.make_vec("TorsioRide-v0", num_envs=2, vectorization_mode="vector_entry_point", axle="both",
                         obs_mode="state", preroll_s=0.5)
@@ -291,8 +293,9 @@ def test_residual_span_option(tmp_path):
     """``residual_span``: u = +-1 scales the base law's damping by ct_range[1] ** +-span (default 0.5)."""
     import gymnasium as gym
 
-    from agents.controllers import make_controller
-    from agents.sb3 import RESIDUAL_SPAN, ActionMap, AgentError
+    from agents.learning.policies import RESIDUAL_SPAN, ActionMap
+    from agents.runs.errors import AgentError
+    from torsioride_env.control.registry import make_controller
 
     venv = gym.make_vec("TorsioRide-v0", num_envs=2, vectorization_mode="vector_entry_point", axle="both",
                         obs_mode="state", preroll_s=0.5)
@@ -312,7 +315,8 @@ def test_residual_span_option(tmp_path):
     # a run folder keeps its span; one without the key (runs trained before it existed) the default
     import shutil
 
-    from agents.sb3 import PRETRAINED_DIR, load_policy
+    from agents.learning.policies import load_policy
+    from agents.runs.paths import PRETRAINED_DIR
 
     pol = load_policy("pretrained:oracle", "both", "loaded")
     pol.check_env(venv)
@@ -329,15 +333,15 @@ def test_residual_span_option(tmp_path):
 
 
 def test_sac_actor_init_and_actor_step_size_callbacks():
-    """agents.callbacks.InitActorOutput starts a new SAC exactly at u = 0 with a set exploration
+    """agents.learning.callbacks.InitActorOutput starts a new SAC exactly at u = 0 with a set exploration
     std (a resumed model is left alone); ActorStepSize scales only the actor's (and entropy
     coefficient's) optimizer steps: Adam's first step moves each weight by about its learning
     rate, so the actor moves by scale x lr, the critic by lr, and nothing during the delay."""
     import torch
     from stable_baselines3.common.logger import Logger
 
-    from agents.callbacks import ActorStepSize, InitActorOutput
-    from agents.sb3 import algo_class, make_sb3_vec_env
+    from agents.learning.callbacks import ActorStepSize, InitActorOutput
+    from agents.learning.sb3 import algo_class, make_sb3_vec_env
 
     env = make_sb3_vec_env({"axle": "both", "obs_mode": "state", "episode_s": 0.5}, 2, "train",
                            action_param="residual:clipped_lqr", residual_span=0.25)

@@ -1,4 +1,4 @@
-"""Aggregate over training seeds (issue 12, §3): evaluate.py --runs ... --aggregate (agents/aggregate.py)."""
+"""Aggregate over training seeds: evaluate.py --runs ... --aggregate (agents/benchmark/aggregate.py)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents import aggregate as A
+from agents.benchmark import aggregate as A
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -56,7 +56,7 @@ def test_group_names_and_globs(tmp_path):
 def test_aggregate_cli_real_runs_and_evaluation_jsons(tmp_path):
     """The real path, cheaply: the shipped front agent as a run folder, and the JSON that
     evaluate.py --policy writes for it, aggregated with a built-in baseline."""
-    from agents.evaluate_cli import main
+    from agents.cli.evaluate import main
 
     short = ["--axle", "front", "--episodes", "2", "--episode-s", "0.5"]
     pre = ROOT / "agents" / "pretrained" / "front_unloaded"
@@ -79,13 +79,13 @@ def test_aggregate_cli_real_runs_and_evaluation_jsons(tmp_path):
 
 
 def test_vectorised_stratified_bootstrap_matches_rliable():
-    """agents.stats.aggregate_runs' intervals = rliable's get_interval_estimates (Monte Carlo tolerance)."""
+    """agents.evaluation.stats.aggregate_runs' intervals = rliable's get_interval_estimates (Monte Carlo tolerance)."""
     import warnings
 
     from rliable import library as rly
     from rliable import metrics
 
-    from agents import stats
+    from agents.evaluation import stats
 
     rng = np.random.default_rng(9)
     x, y = rng.normal(0.1, 0.05, (4, 6)), rng.normal(0.08, 0.05, (4, 6))

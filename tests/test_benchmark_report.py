@@ -1,4 +1,4 @@
-"""The README benchmark table / figure tool (agents/benchmark_report.py) on a synthetic evaluate.py JSON."""
+"""The README benchmark table / figure tool (agents/benchmark/report.py) on a synthetic evaluate.py JSON."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from agents import benchmark_report as R
-from agents.benchmark import controller_results
+from agents.benchmark import report as R
+from agents.benchmark.suites import controller_results
 
 
 def _episode(seed, a8):

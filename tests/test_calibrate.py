@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _run(args, cwd):
-    return subprocess.run([sys.executable, "-m", "torsioride_env.calibrate", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "torsioride_env.paper.calibrate", *args], capture_output=True, text=True,
                           timeout=300, cwd=cwd)
 
 
@@ -30,7 +30,7 @@ def test_calibrate_cli_resumable_and_outputs(tmp_path):
     rep = json.loads((tmp_path / "rep.json").read_text())
     assert rep["search"]["generations"] >= 2 and {"checks", "free", "modes", "exceptions"} <= set(rep)
     md = (tmp_path / "parameters.md").read_text()
-    assert "| `KTz_f` |" in md and "Acceptance bounds" in md
+    assert "| `KTz_f` |" in md and "Calibration targets" in md
     bad = _run(["--workers", "0"], tmp_path)
     assert bad.returncode == 2 and "--workers" in bad.stderr
 
@@ -42,7 +42,7 @@ def test_objective_edge_terms_and_lexicographic_weights():
     nb, edge = objective.edge_terms(u)
     assert nb == 2
     assert edge == __import__("pytest").approx((0.025 + 0.025 + 0.01) / 0.03)
-    # a broken acceptance bound outweighs one parameter too many on a bound, which outweighs the
+    # a broken calibration target outweighs one parameter too many on a bound, which outweighs the
     # barrier of every parameter sitting right on its bound
     n = len(objective.vehicle.NAMES)
     assert objective.W_BROKEN > objective.W_AT_BOUND > 0

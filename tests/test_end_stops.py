@@ -1,4 +1,4 @@
-"""End stops of the torsion bars (envs/stops.py, docs/model.md "End stops"; issue 12 §5): they
+"""End stops of the torsion bars (envs/stops.py, docs/model.md "End stops"): they
 engage and bound the rotation, store and return energy like a spring, never act on small motion,
 run the same on the numpy path and in the compiled kernel, and report travel in info and JSON."""
 
@@ -141,7 +141,7 @@ def test_travel_in_info_single_and_vector():
 
 
 def test_travel_in_evaluation_json(tmp_path):
-    from agents.evaluate_cli import main
+    from agents.cli.evaluate import main
 
     out = tmp_path / "e.json"
     assert main(["--axle", "rear", "--controller", "passive", "--episodes", "1", "--episode-s", "0.5",

@@ -1,15 +1,16 @@
-"""Acceptance tests of TorsioRide-v0 (issue 3)."""
+"""TorsioRide-v0: spaces, seeding, rewards, termination and the Gymnasium checker."""
 
 from __future__ import annotations
 
 import warnings
 
+import gymnasium as gym
 import numpy as np
 import pytest
-import gymnasium as gym
 
 import torsioride_env  # noqa: F401
-from torsioride_env import iso2631, model as rm, params, simulate, spectral, terrain
+from torsioride_env import iso2631, simulate, spectral, terrain
+from torsioride_env import model as rm
 from torsioride_env.envs import TorsioRideEnv, TorsioRideVectorEnv
 
 AXLES = ("front", "rear", "both")
@@ -158,6 +159,7 @@ def test_batched_lu_matches_lapack():
 
 def _need_kernel():
     import os
+
     from torsioride_env.envs import core as C
 
     if not C.HAVE_KERNEL:

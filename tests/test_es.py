@@ -1,4 +1,4 @@
-"""The from-scratch linear policy and its evolution-strategies training (agents/es.py)."""
+"""The from-scratch linear policy and its evolution-strategies training (agents/learning/es.py)."""
 
 import json
 
@@ -6,9 +6,17 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from agents.errors import AgentError
-from agents.es import (LinearPolicy, LinearPolicyController, clipped_action, features, measured_inputs, rate_entries,
-                       settings, train)
+from agents.learning.es import (
+    LinearPolicy,
+    LinearPolicyController,
+    clipped_action,
+    features,
+    measured_inputs,
+    rate_entries,
+    settings,
+    train,
+)
+from agents.runs.errors import AgentError
 from torsioride_env.envs.vector import TorsioRideVectorEnv
 
 
@@ -125,7 +133,7 @@ def test_es_learns_from_passive_and_the_folder_evaluates(tmp_path, capsys):
     log = np.genfromtxt(out / "eval_log.csv", delimiter=",", names=True)
     assert len(log) == 4 and s["best_valid_change_pct"] == pytest.approx(log["valid_change_pct"].min(), abs=1e-4)
     assert s["best_valid_change_pct"] < -1.0
-    from agents.evaluate_cli import main
+    from agents.cli.evaluate import main
 
     rc = main(["--axle", "rear", "--policy", str(out), "--controller", "passive", "--episodes", "4",
                "--json", str(tmp_path / "e.json")])

@@ -26,9 +26,9 @@ from __future__ import annotations
 
 import os
 
+import gymnasium as gym
 import numpy as np
 import pytest
-import gymnasium as gym
 
 import torsioride_env  # noqa: F401
 from torsioride_env.envs import TorsioRideEnv, TorsioRideVectorEnv
@@ -365,7 +365,7 @@ def _blas_threads():
 
 
 def test_blas_single_threaded_inside_the_env_only():
-    """The vector env's reset and step run their BLAS calls single-threaded (issue 9: threads of
+    """The vector env's reset and step run their BLAS calls single-threaded (threads of
     two OpenBLAS pools fought over small products) and give the process its own thread counts
     back afterwards, also when the step raises."""
     from threadpoolctl import threadpool_limits

@@ -1,4 +1,4 @@
-"""Generalisation grid (issue 12, §4): perturbed parameters, nominal design, grid cells and JSON."""
+"""Generalisation grid: perturbed parameters, nominal design, grid cells and JSON."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from agents import design as D
-from agents import grid as G
-from agents.benchmark import run_controllers
+from agents.benchmark import grid as G
+from agents.benchmark.suites import run_controllers
+from agents.evaluation import design as D
 from torsioride_env.params import PARAM_NAMES, load_params, perturbable_names, perturbed_params
 
 SHORT = {"axle": "front", "episode_s": 0.2, "preroll_s": 0.0}
@@ -60,8 +60,8 @@ def test_residual_base_law_designed_on_the_design_env():
     import gymnasium as gym
 
     import torsioride_env  # noqa: F401
-    from agents.controllers import ClippedLQR
-    from agents.sb3 import ActionMap
+    from agents.learning.policies import ActionMap
+    from torsioride_env.control.lqr import ClippedLQR
 
     nom = gym.make("TorsioRide-v0", axle="front", obs_mode="state")
     loaded = gym.make("TorsioRide-v0", axle="front", obs_mode="state", load="loaded")
@@ -101,7 +101,7 @@ def test_grid_cells_default_file_and_errors(tmp_path):
 
 
 def test_grid_json_end_to_end(tmp_path):
-    from agents.evaluate_cli import main
+    from agents.cli.evaluate import main
 
     f = tmp_path / "cells.json"
     f.write_text(json.dumps([{"load": "loaded"}, {"params_seed": 1, "lag_ms": 5}]))
@@ -120,7 +120,7 @@ def test_grid_json_end_to_end(tmp_path):
 
 
 def test_jobs_split_gives_the_same_numbers():
-    from agents.benchmark import _groups
+    from agents.benchmark.suites import _groups
 
     assert sorted(sum(_groups(["passive", "best_constant", "add", "mixed"], 2), [])) == [
         "add", "best_constant", "mixed", "passive"]
@@ -135,8 +135,8 @@ def test_jobs_split_gives_the_same_numbers():
 def test_grid_runs_a_policy_in_every_cell_against_lqg(tmp_path, capsys, monkeypatch):
     """--grid --policy: a policy at its passive start (an ES run whose best is the start) rides like
     passive in every cell, and its paired change against lqg is reported per cell."""
-    from agents.es import train
-    from agents.evaluate_cli import main
+    from agents.cli.evaluate import main
+    from agents.learning.es import train
 
     pol = tmp_path / "es"
     train("front", "unloaded", 0, pol, {"population": 2, "episode_s": 0.2, "taus": [0.3], "eval_every": 1,
@@ -147,13 +147,13 @@ def test_grid_runs_a_policy_in_every_cell_against_lqg(tmp_path, capsys, monkeypa
     f.write_text(json.dumps([{"speed_kmh": 8.0}, {"lag_ms": 30, "load": "loaded"}]))
     out = tmp_path / "g.json"
     # as a shipped agent: a cell that changes the load runs the evaluation's agent (front_unloaded_x)
-    from agents import policy_paths
+    from agents.runs import paths as policy_paths
 
     pre = tmp_path / "pre"
     (pre / "front_unloaded_x").mkdir(parents=True)
     for name in ("best_policy.json", "config.json"):
         (pre / "front_unloaded_x" / name).write_bytes((pol / name).read_bytes())
-    from agents.runfiles import write_manifest
+    from agents.runs.files import write_manifest
 
     write_manifest(pre)
     monkeypatch.setattr(policy_paths, "PRETRAINED_DIR", pre)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from torsioride_env import simulate, spectral, terrain
-from torsioride_env.paper.vehicle import LOAD_CHANGED
 from torsioride_env.model import COORDS, SUSPENSIONS, assemble
+from torsioride_env.paper.vehicle import LOAD_CHANGED
 from torsioride_env.params import PARAM_NAMES, load_params, param_entries
 
 ROOT = Path(__file__).resolve().parents[1]

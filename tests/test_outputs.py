@@ -1,4 +1,4 @@
-"""Outputs for engineers (issue 14 §4): evaluate.py --csv / --export-signals, print figures,
+"""Outputs for engineers: evaluate.py --csv / --export-signals, print figures,
 --paper's option check, and the env's rgb_array frames."""
 
 from __future__ import annotations
@@ -8,8 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from agents import evaluate_cli, outputs
-from agents.evaluation import AXES
+from agents.cli import evaluate as evaluate_cli
+from agents.evaluation import outputs
+from agents.evaluation.episodes import AXES
 from torsioride_env import plots
 
 
@@ -49,9 +50,8 @@ def test_csv_one_row_per_controller_and_terrain(evaluated):
 
 
 def test_exported_signals_are_what_the_metrics_say(evaluated):
-    from scipy.io import loadmat
-
     import pandas as pd
+    from scipy.io import loadmat
     m = loadmat(evaluated["mat"], simplify_cells=True)
     df = pd.read_csv(evaluated["csv"])
     assert list(m["controllers"]) == ["passive", "add", "skyhook"]

@@ -1,8 +1,8 @@
-"""Acceptance of the shipped parameter files against the paper (issue 10, revised bounds 1-5).
+"""The shipped parameter files against the paper.
 
 Computed here from the parameter files with the full frequency grid (spectral.F_GRID) and the
 reference frequency-domain path (one linear solve per frequency), independently of the
-calibration's fast objective, which is tested against it separately.  Bounds exactly as the issue
+calibration's fast objective, which is tested against it separately.  Bounds exactly as the calibration
 states them; docs/parameters.md names the exception cells and the parameters on a bound.
 """
 
@@ -130,7 +130,7 @@ def test_at_most_3_parameters_on_a_bound():
 
 def test_fixed_front_bar_damping_is_not_identifiable():
     # Cz_f is an estimate because the data cannot identify it (docs/parameters.md): anywhere in the
-    # old search range 1-30 kN s/m it changes no acceptance bound and the least-squares term < 0.1 %
+    # old search range 1-30 kN s/m it changes no calibration target and the least-squares term < 0.1 %
     assert "Cz_f" not in vehicle.NAMES and "not identifiable" in param_entries("unloaded")["Cz_f"].source
     free = vehicle.recover_free(load_params("unloaded"), load_params("loaded"))
     base = vehicle.params_pair(free)

@@ -1,5 +1,5 @@
-"""The wheelbase preview (issue 13): the ``preview=True`` observation (envs/sensing.py PreviewLine)
-and the ``preview_lqg`` baseline (agents/preview.py)."""
+"""The wheelbase preview: the ``preview=True`` observation (envs/sensing.py PreviewLine)
+and the ``preview_lqg`` baseline (torsioride_env/control/preview.py)."""
 
 import numpy as np
 import pytest
@@ -70,12 +70,11 @@ def test_preview_rejects_what_it_cannot_serve(kw, msg):
 def test_preview_gains_equal_the_closed_form_integrals_for_a_constant_and_a_ramp():
     """Sum_j F_j z_r(j h) against -(1/rho) B' int_0^Tp e^{Ac' s} P G_r eta(s) ds in closed form:
     eta = a_c c for a constant elevation c, eta = c + a_c c s for a ramp c s."""
+    from torsioride_env.control.lqr import comfort_lqr_terrain
+    from torsioride_env.control.preview import preview_gains
     from torsioride_env.model import assemble
     from torsioride_env.params import load_params
     from torsioride_env.simulate import ContinuousRide
-
-    from agents.controllers import comfort_lqr_terrain
-    from agents.preview import preview_gains
 
     m = assemble(load_params("unloaded"), "both")
     cr = ContinuousRide.build(m)
@@ -107,12 +106,12 @@ def test_preview_gains_equal_the_closed_form_integrals_for_a_constant_and_a_ramp
 def test_preview_lqg_uses_the_front_history_and_beats_lqg():
     """Same gains as lqg without history; on tuning terrains (20000+, never evaluated) the preview
     lowers A(8) on every terrain (measured -5 % over eight 30 s terrains; here 3 x 15 s)."""
-    from agents.evaluation import run_episodes
-    from agents.controllers import make_controller
+    from agents.evaluation.episodes import run_episodes
+    from torsioride_env.control.registry import make_controller
 
     kw = {"axle": "both", "episode_s": 15.0}
     seeds = [20000, 20001, 20002]
-    from agents.evaluation import make_vec_env
+    from agents.evaluation.episodes import make_vec_env
 
     venv = make_vec_env(len(seeds), **kw)
     try:
@@ -136,15 +135,15 @@ def test_preview_recipe_trains_and_its_policy_is_evaluated_with_the_preview(tmp_
 
     import yaml
 
-    from agents.evaluate_cli import main as evaluate
-    from agents.train_cli import main as train
+    from agents.cli.evaluate import main as evaluate
+    from agents.cli.train import main as train
 
     src = yaml.safe_load(open("agents/hyperparams/preview/sac_preview.yml"))
     entry = src["TorsioRide-v0"]
     assert entry["env_kwargs"]["preview"] is True
     assert entry["env_wrapper"][0]["torsioride_env.wrappers.ResidualAction"]["base"] == "preview_lqg"
     entry.update(n_timesteps=300, n_envs=2, learning_starts=100, buffer_size=2000, batch_size=32,
-                 policy_kwargs="dict(net_arch=[16, 16])", callback=[{"agents.callbacks.InitActorOutput": {"zero_mean": True}}])
+                 policy_kwargs="dict(net_arch=[16, 16])", callback=[{"agents.learning.callbacks.InitActorOutput": {"zero_mean": True}}])
     yml = tmp_path / "pv.yml"
     yml.write_text(yaml.safe_dump({"TorsioRide-v0": entry, "train.py": {"eval_freq": 200, "n_eval_episodes": 1}}))
     out = tmp_path / "run"

@@ -1,4 +1,4 @@
-"""The environment's public face (issue 11): controllers, agents and evaluation use only
+"""The environment's public face: controllers, agents and evaluation use only
 ``config``, ``model``, ``links``, ``ct_nominal``, ``ct_bounds``, ``action_to_ct``,
 ``ct_to_action``, ``passive_action``, ``obs_names``, ``obs_scale``, ``sensor_rms`` (and the spaces)."""
 
@@ -11,8 +11,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from agents.controllers import BUILTIN, controller_obs_mode, make_controller
-from torsioride_env import model as rm, params
+from torsioride_env import model as rm
+from torsioride_env import params
+from torsioride_env.control.registry import BUILTIN, controller_obs_mode, make_controller
 from torsioride_env.envs import TorsioRideEnv, TorsioRideVectorEnv
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -106,7 +106,7 @@ def test_vector_env_rows_are_the_single_wrapper_and_autoreset_next_step():
 
 
 def test_train_randomize_records_and_validates_nominally(tmp_path, capsys):
-    from agents.train_cli import main
+    from agents.cli.train import main
 
     out = tmp_path / "run"
     rc = main(["--axle", "front", "--randomize", "--timesteps", "400", "--episode-s", "0.5", "--eval-freq", "200",
@@ -124,7 +124,7 @@ def test_train_randomize_records_and_validates_nominally(tmp_path, capsys):
 
 
 def test_randomize_refuses_the_twin_reward(tmp_path, capsys):
-    from agents.train_cli import main
+    from agents.cli.train import main
 
     rc = main(["--axle", "front", "--randomize", "--hyperparams", "agents/hyperparams/ppo_twin.yml", "--algo", "ppo",
                "--timesteps", "10", "--out", str(tmp_path / "r"), "--no-progress"])

@@ -1,4 +1,4 @@
-"""The environment as a Python object (issue 9, sections 5 and 6): copies and pickles continue like
+"""The environment as a Python object: copies and pickles continue like
 the original, bad actions are refused before anything moves, every documented dt / control_period
 works, episodes of any length run in flat memory and truncate themselves."""
 
@@ -7,9 +7,9 @@ from __future__ import annotations
 import copy
 import pickle
 
+import gymnasium as gym
 import numpy as np
 import pytest
-import gymnasium as gym
 
 import torsioride_env  # noqa: F401
 from torsioride_env.envs import TorsioRideEnv, TorsioRideVectorEnv

@@ -1,7 +1,7 @@
-"""Safe policy files, crash-safe training runs and the command lines' errors (issue 9 §3, §4, §7).
+"""Safe policy files, crash-safe training runs and the command lines' errors.
 
 Tiny budgets (a 16-16 SAC, 2 vehicles, 1 s episodes, a few hundred steps); the CLIs are called
-in-process (``agents.train_cli.main`` / ``agents.evaluate_cli.main``: the functions behind
+in-process (``agents.cli.train.main`` / ``agents.cli.evaluate.main``: the functions behind
 ``train.py`` and ``torsioride-train``) except where a signal or a process exit is the point.
 """
 
@@ -66,7 +66,7 @@ def one_error_line(err: str) -> str:
 
 
 def train(*args, capsys=None):
-    from agents.train_cli import main
+    from agents.cli.train import main
 
     rc = main([str(a) for a in args], prog="train.py")
     if capsys is None:
@@ -76,7 +76,7 @@ def train(*args, capsys=None):
 
 
 def evaluate(*args, capsys):
-    from agents.evaluate_cli import main
+    from agents.cli.evaluate import main
 
     rc = main([str(a) for a in args], prog="evaluate.py")
     cap = capsys.readouterr()
@@ -99,14 +99,14 @@ def tiny_run(tmp_path_factory, tiny_yml):
 
 
 def copy_run(src, dst):
-    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("train.lock"))
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("train.lock", "train.lock.pid"))
     return dst
 
 
-# ------------------------------------------------------------------------- §3 policy files run no code
+# ------------------------------------------------------------------------- policy files run no code
 @pytest.fixture
 def policy_copy(tmp_path):
-    from agents.sb3 import PRETRAINED_DIR
+    from agents.runs.paths import PRETRAINED_DIR
 
     return copy_run(PRETRAINED_DIR / "both_unloaded", tmp_path / "pol")
 
@@ -170,7 +170,9 @@ def test_crafted_vecnormalize_pickle_refused(policy_copy, tmp_path, capsys):
 
 def test_safe_loading_gives_identical_actions():
     """The policy rebuilt from config.json + weights only == SB3's own (unpickling) loader."""
-    from agents.sb3 import PRETRAINED_DIR, algo_class, load_policy
+    from agents.learning.policies import load_policy
+    from agents.learning.sb3 import algo_class
+    from agents.runs.paths import PRETRAINED_DIR
 
     rng = np.random.default_rng(1)
     for name in ("front_unloaded", "both_loaded_oracle"):  # the headline (sensors) and an oracle agent
@@ -185,8 +187,9 @@ def test_safe_loading_gives_identical_actions():
 
 
 def test_manifest_verified(tmp_path, monkeypatch):
-    from agents import policy_paths, sb3
-    from agents.runfiles import MANIFEST
+    from agents.learning import sb3
+    from agents.runs import paths as policy_paths
+    from agents.runs.files import MANIFEST
 
     pre = copy_run(sb3.PRETRAINED_DIR, tmp_path / "pre")
     monkeypatch.setattr(policy_paths, "PRETRAINED_DIR", pre)
@@ -203,8 +206,8 @@ def test_manifest_verified(tmp_path, monkeypatch):
 
 
 def test_shipped_manifest_matches():
-    from agents.runfiles import read_manifest, sha256
-    from agents.sb3 import PRETRAINED_DIR
+    from agents.runs.files import read_manifest, sha256
+    from agents.runs.paths import PRETRAINED_DIR
 
     sums = read_manifest(PRETRAINED_DIR)
     files = sorted(p.relative_to(PRETRAINED_DIR).as_posix() for p in PRETRAINED_DIR.rglob("*")
@@ -231,7 +234,8 @@ def _in_thread(fn, timeout=60):
 
 
 def test_non_regular_files_refused_before_reading(policy_copy, tmp_path):
-    from agents.sb3 import AgentError, load_policy
+    from agents.learning.policies import load_policy
+    from agents.runs.errors import AgentError
 
     err = _in_thread(lambda: load_policy("/dev/zero", "both", "unloaded"))
     assert isinstance(err, AgentError) and "not a regular file" in str(err)
@@ -246,7 +250,7 @@ def test_non_regular_files_refused_before_reading(policy_copy, tmp_path):
 
 
 def test_archive_size_capped(tmp_path):
-    from agents.runfiles import RunFileError, check_archive
+    from agents.runs.files import RunFileError, check_archive
 
     bomb = tmp_path / "bomb.zip"
     with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as z:
@@ -264,13 +268,13 @@ def _make_old_format(run, old):
     """A run folder as train.py wrote it before the safe format (pickles, no spaces)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.runfiles import apply_vecnormalize, read_vecnormalize
-    from agents.sb3 import algo_class, make_sb3_vec_env
+    from agents.learning.sb3 import algo_class, make_sb3_vec_env
+    from agents.runs.files import apply_vecnormalize, read_vecnormalize
 
     copy_run(run, old)
     cfg = json.loads((old / "config.json").read_text())
     model = algo_class("sac").load(str(old / "model.zip"), device="cpu")
-    from agents.runfiles import load_replay_buffer
+    from agents.runs.files import load_replay_buffer
 
     load_replay_buffer(model.replay_buffer, old / "replay_buffer.npz", json.loads((old / "progress.json").read_text())
                        ["replay_buffer"])
@@ -289,8 +293,9 @@ def _make_old_format(run, old):
 
 
 def test_convert_old_format(tiny_run, tmp_path, capsys):
-    from agents.convert import main as convert_main
-    from agents.sb3 import AgentError, load_policy
+    from agents.learning.convert import main as convert_main
+    from agents.learning.policies import load_policy
+    from agents.runs.errors import AgentError
 
     old = tmp_path / "old"
     pos = _make_old_format(tiny_run, old)
@@ -317,10 +322,10 @@ def test_resume_old_format_needs_trust(tiny_run, tmp_path, capsys):
     old = tmp_path / "old"
     _make_old_format(tiny_run, old)
     rc, out, err = train("--resume", old, "--timesteps", 50, *RESUME_FAST, capsys=capsys)
-    assert rc == 2 and "agents.convert" in one_error_line(err)
+    assert rc == 2 and "agents.learning.convert" in one_error_line(err)
 
 
-# ------------------------------------------------------------------------- §4 crash-safe runs
+# ------------------------------------------------------------------------- crash-safe runs
 def test_run_folder_files(tiny_run):
     prog = json.loads((tiny_run / "progress.json").read_text())
     assert prog["complete"] and prog["num_timesteps"] == prog["target_timesteps"] == 400
@@ -344,7 +349,7 @@ def test_existing_folder_refused_then_overwrite(tiny_run, tiny_yml, tmp_path, ca
 
 
 def test_lock_stops_a_second_training(tiny_yml, tmp_path, capsys):
-    from agents.runfiles import RunLock
+    from agents.runs.files import RunLock
 
     run = tmp_path / "locked"
     run.mkdir()
@@ -408,7 +413,7 @@ def test_signal_saves_and_resume_continues(sig, tiny_yml, tmp_path):
     assert prog["num_timesteps"] == done + 100 and prog["complete"]
 
 
-# ------------------------------------------------------------------------- §7 one line, non-zero exit
+# ------------------------------------------------------------------------- one line, non-zero exit
 def test_cli_errors_one_line(tiny_run, tiny_yml, tmp_path, capsys):
     rc, _, err = evaluate("--seed", -20000, "--controller", "passive", capsys=capsys)
     assert rc == 2 and "--seed" in one_error_line(err)
@@ -431,7 +436,7 @@ def test_full_disk_while_saving(tiny_yml, tmp_path, capsys, monkeypatch):
     """ENOSPC when model.zip is written: one line, exit 2, no temporary file left, nothing half-written."""
     import tempfile
 
-    from agents import runfiles
+    from agents.runs import files as runfiles
 
     real = tempfile.mkstemp
 
@@ -456,7 +461,7 @@ def test_full_disk_while_saving(tiny_yml, tmp_path, capsys, monkeypatch):
 def test_clis_pin_blas_threads(monkeypatch, capsys):
     from threadpoolctl import threadpool_info
 
-    from agents import evaluate_cli
+    from agents.cli import evaluate as evaluate_cli
 
     seen = {}
 
@@ -472,8 +477,9 @@ def test_clis_pin_blas_threads(monkeypatch, capsys):
 @pytest.mark.parametrize("algo", ["td3", "ppo"])
 def test_safe_loading_other_algorithms(algo, tmp_path):
     """TD3 and PPO archives load through the same weights-only path with identical actions."""
-    from agents.runfiles import save_model, spaces_record
-    from agents.sb3 import PolicyController, _spaces_env, build_model, spaces_from_record
+    from agents.learning.policies import PolicyController
+    from agents.learning.sb3 import _spaces_env, build_model
+    from agents.runs.files import save_model, spaces_from_record, spaces_record
 
     hp = {"policy": "MlpPolicy", "policy_kwargs": "dict(net_arch=[8, 8])", "learning_rate": 0.001}
     hp.update({"buffer_size": 100, "noise_type": "normal", "noise_std": 0.1} if algo == "td3" else {"n_steps": 16, "batch_size": 16})
@@ -496,7 +502,7 @@ def test_residual_that_observes_its_base_action(tmp_path, capsys):
     wrapper fed the same agent outputs."""
     import gymnasium as gym
 
-    from agents.sb3 import load_policy
+    from agents.learning.policies import load_policy
     from torsioride_env import wrappers as w
 
     yml = tmp_path / "ob.yml"

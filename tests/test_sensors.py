@@ -1,4 +1,4 @@
-"""The sensors track (envs/sensing.py): noise, bias, delay, seeding; the Kalman filter and lqg (agents/observer.py)."""
+"""The sensors track (envs/sensing.py): noise, bias, delay, seeding; the Kalman filter and lqg (torsioride_env/control/observer.py)."""
 
 import numpy as np
 import pytest
@@ -65,8 +65,8 @@ def test_kalman_filter_estimates_what_the_sensors_do_not_measure():
     """On a noisy, delayed sensor set with random damping commands, the chassis roll and pitch
     rates (gyros: noisy, biased, late) are estimated to < 30 % of their rms, the unmeasured chassis
     heave rate and front-axle heave and roll rates to < 75 % (measured 13, 11, 56, 42, 48 %)."""
-    from agents.controllers import reduced_coords
-    from agents.observer import KalmanState, OracleState
+    from torsioride_env.control.face import reduced_coords
+    from torsioride_env.control.observer import KalmanState, OracleState
 
     es = TorsioRideEnv(axle="front", episode_s=5.0)
     eo = TorsioRideEnv(axle="front", obs_mode="state", episode_s=5.0)
@@ -95,8 +95,8 @@ def test_lqg_beats_passive_on_sensors():
     import gymnasium as gym
 
     import torsioride_env  # noqa: F401
-    from agents.controllers import make_controller
-    from agents.evaluation import run_episodes
+    from agents.evaluation.episodes import run_episodes
+    from torsioride_env.control.registry import make_controller
 
     kw = dict(axle="front", episode_s=5.0, max_episode_steps=500)
     env = gym.make("TorsioRide-v0", **kw)

@@ -1,13 +1,13 @@
-"""agents.ship: the median-validation seed of a set of runs goes to agents/pretrained, with its manifest."""
+"""agents.runs.ship: the median-validation seed of a set of runs goes to agents/pretrained, with its manifest."""
 
 import json
 
 import numpy as np
 import pytest
 
-from agents.errors import AgentError
-from agents.runfiles import read_manifest
-from agents.ship import median_run, ship
+from agents.runs.errors import AgentError
+from agents.runs.files import read_manifest
+from agents.runs.ship import median_run, ship
 
 
 def _es_run(folder, change):

@@ -18,7 +18,6 @@ import pytest
 from scipy import signal
 
 from torsioride_env import terrain as tr
-from torsioride_env.terrain_stream import TerrainStream
 from torsioride_env.terrain import (
     FL,
     FR,
@@ -35,6 +34,7 @@ from torsioride_env.terrain import (
     temporal_coherency,
     temporal_psd,
 )
+from torsioride_env.terrain_stream import TerrainStream
 
 WHEELBASE = 3.0
 FS = 100.0

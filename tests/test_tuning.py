@@ -1,4 +1,4 @@
-"""Tuning on shared storage, several seeds, ride metrics in the logs (issue 14 §1, §3).
+"""Tuning on shared storage, several seeds, ride metrics in the logs.
 
 Trials take seconds: PPO on the native vector env, 4 vehicles, 1-s episodes, 256 steps, an
 evaluation every 64 steps on 2 validation terrains.  The search space is chosen so that the
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.recipes import action_of_wrappers
+from agents.learning.recipes import action_of_wrappers
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = """TorsioRide-v0:
@@ -56,7 +56,7 @@ def sampler_seed() -> int:
     random draw depends on (seed, k) only, whichever worker takes it)."""
     import optuna
 
-    from agents.tuning import trial_seed
+    from agents.learning.tuning import trial_seed
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -99,7 +99,7 @@ def two_workers(files, storage, name, tmp):
 
 
 def check_study(storage_spec, name, seed, tmp):
-    """Acceptance 1: 4 trials in all (5 when both workers found 3 finished at the same moment: the
+    """4 trials in all (5 when both workers found 3 finished at the same moment: the
     budget check and the trial's creation are two storage operations, as in Optuna's own
     MaxTrialsCallback, so concurrent workers may overshoot by at most workers - 1; seen once in CI
     on PostgreSQL), distinct parameters, >= 1 pruned, both workers took trials, the reports are the
@@ -107,7 +107,7 @@ def check_study(storage_spec, name, seed, tmp):
     import optuna
     from optuna.trial import TrialState
 
-    from agents.tuning import open_storage, trial_seed
+    from agents.learning.tuning import open_storage, trial_seed
 
     study = optuna.load_study(study_name=name, storage=open_storage(storage_spec))
     trials = study.get_trials()
@@ -149,8 +149,8 @@ def check_study(storage_spec, name, seed, tmp):
 def check_report_and_retrain(storage_spec, name, study, tmp, capsys):
     import pandas as pd
 
-    from agents.train_cli import main as train
-    from agents.tune_cli import main as tune
+    from agents.cli.train import main as train
+    from agents.cli.tune import main as tune
 
     rep = tmp / "trials.csv"
     assert tune(["--storage", storage_spec, "--study-name", name, "--report", str(rep)], prog="tune.py") == 0
@@ -261,11 +261,11 @@ def test_two_workers_postgresql(postgres, files, tmp_path, capsys):
 
 # --------------------------------------------------------------------------------------- seeds, logs
 def test_seeds_in_sequence_and_tensorboard_holds_a8(files, tmp_path, capsys):
-    """train.py --seeds 0-1: one run folder per seed (globbed by OUT_s*); acceptance 3: the run's
+    """train.py --seeds 0-1: one run folder per seed (globbed by OUT_s*); the run's
     TensorBoard events hold eval/A8 (and its CSV log), values that obey ISO 2631's relations."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    from agents.train_cli import main as train
+    from agents.cli.train import main as train
     from torsioride_env.iso2631 import a8, vector_sum
 
     out = tmp_path / "ppo"
@@ -318,8 +318,8 @@ def test_seeds_in_parallel_processes(files, tmp_path):
 
 
 def test_seed_lists_and_child_command_lines():
-    from agents.multirun import _drop, parse_seeds
-    from agents.sb3 import AgentError
+    from agents.learning.multirun import _drop, parse_seeds
+    from agents.runs.errors import AgentError
 
     assert parse_seeds("0-4") == [0, 1, 2, 3, 4] and parse_seeds("0,3,7") == [0, 3, 7]
     assert parse_seeds("0-2,7") == [0, 1, 2, 7] and parse_seeds("5") == [5]
@@ -332,8 +332,9 @@ def test_seed_lists_and_child_command_lines():
 
 # --------------------------------------------------------------------------------------- search spaces, errors
 def test_shipped_search_spaces_and_the_format(tmp_path):
-    from agents.sb3 import AgentError, load_hyperparams, split_hyperparams
-    from agents.search_space import apply, grid, load_search_space
+    from agents.learning.recipes import load_hyperparams, split_hyperparams
+    from agents.learning.search_space import apply, grid, load_search_space
+    from agents.runs.errors import AgentError
 
     for algo in ("sac", "ppo", "td3"):
         space = load_search_space(ROOT / "agents" / "hyperparams" / "search" / f"{algo}.yml", algo)
@@ -364,7 +365,7 @@ def test_shipped_search_spaces_and_the_format(tmp_path):
 
 
 def test_tune_errors_are_one_line(files, tmp_path, capsys):
-    from agents.tune_cli import main as tune
+    from agents.cli.tune import main as tune
 
     def err(*args):
         assert tune([str(a) for a in args], prog="tune.py") == 2
@@ -384,9 +385,9 @@ def test_tune_errors_are_one_line(files, tmp_path, capsys):
 def test_a_worker_with_other_settings_is_refused(files):
     import optuna
 
-    from agents.sb3 import load_hyperparams
-    from agents.search_space import load_search_space
-    from agents.tuning import TuneError, TuneSettings, check_study_settings
+    from agents.learning.recipes import load_hyperparams
+    from agents.learning.search_space import load_search_space
+    from agents.learning.tuning import TuneError, TuneSettings, check_study_settings
 
     hp, space = load_hyperparams("ppo", files / "base.yml"), load_search_space(files / "search.yml", "ppo")
     s = TuneSettings(algo="ppo", axle="both", load="unloaded", hyperparams=hp, hyperparams_file="a", space=space,
@@ -407,8 +408,8 @@ def test_preempted_trial_is_saved_queued_again_and_finished(files, tmp_path, mon
     import optuna
     from optuna.trial import TrialState
 
-    from agents import tuning
-    from agents.tune_cli import main as tune
+    from agents.cli.tune import main as tune
+    from agents.learning import tuning
 
     real = tuning.TrialReporter.__call__
     calls = {"n": 0}

@@ -111,8 +111,9 @@ def test_twin_as_a_recipe_option():
     passive action then earns exactly 0; misplaced or with arguments it is refused."""
     import numpy as np
 
-    from agents.recipes import RecipeError, twin_of_wrappers
-    from agents.sb3 import AgentError, make_sb3_vec_env, split_hyperparams
+    from agents.learning.recipes import RecipeError, split_hyperparams, twin_of_wrappers
+    from agents.learning.sb3 import make_sb3_vec_env
+    from agents.runs.errors import AgentError
     from torsioride_env.twin import PassiveTwinReward, PassiveTwinRewardVector
     from torsioride_env.wrappers import vector_mirror
 

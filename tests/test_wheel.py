@@ -1,4 +1,4 @@
-"""The wheel is the product (issue 9 §8): it holds the agents, the licence and the console
+"""The wheel is the product: it holds the agents, the licence and the console
 scripts, and, installed into a fresh virtual environment, runs from another folder.
 
 The wheel is built from a copy of the working tree (``pip wheel --no-build-isolation``: no
@@ -44,8 +44,8 @@ def test_wheel_contents(wheel):
             "agents/hyperparams/oracle/sac_clipped_start.yml"} <= names  # every recipe, the oracle ones too
     ep = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(ep).decode()
-    assert "torsioride-train = agents.train_cli:main" in text
-    assert "torsioride-evaluate = agents.evaluate_cli:main" in text
+    assert "torsioride-train = agents.cli.train:main" in text
+    assert "torsioride-evaluate = agents.cli.evaluate:main" in text
 
 
 @pytest.mark.slow

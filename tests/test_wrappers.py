@@ -78,7 +78,7 @@ def passive_factory(env):  # for the "module:factory" form
 def test_residual_wrapper_base_forms():
     """u = 0 reproduces the base law (built-in name, callable, module:factory); u = +-1 scales its
     damping by hi ** +-span, clipped to ct_range."""
-    from agents.controllers import make_controller
+    from torsioride_env.control.registry import make_controller
 
     kw = {"obs_mode": "state", "preroll_s": 0.5}
     law_env = gym.make("TorsioRide-Both-v0", **kw)
@@ -110,7 +110,7 @@ def test_residual_wrapper_base_forms():
         w.ResidualAction(gym.make("TorsioRide-Front-v0"), base=f.base, span=0.0)
     with pytest.raises(ValueError, match="state"):  # the oracle law needs the full state
         w.ResidualAction(gym.make("TorsioRide-Front-v0"), base="clipped_lqr")
-    # the other classic laws run on the sensors track through the Kalman filter (agents.observer)
+    # the other classic laws run on the sensors track through the Kalman filter (torsioride_env.control.observer)
     assert w.ResidualAction(gym.make("TorsioRide-Front-v0"), base="add").base_spec == "add"
     with pytest.raises(gym.error.ResetNeeded):
         w.ResidualAction(gym.make("TorsioRide-Front-v0"), base=f.base).action(np.zeros(2))
@@ -182,7 +182,7 @@ def _estimate_error(tell: bool) -> float:
     """rms error of the Kalman estimate of the chassis/axle velocities of ``lqg`` under a residual
     that moves its damping (u = -1 all along: lqg's damping divided by 10 ** 0.5), against the true state of a twin on the oracle
     track (same terrain, same actions: the same vehicle)."""
-    from agents.observer import OracleState
+    from torsioride_env.control.observer import OracleState
 
     kw = {"preroll_s": 0.5, "episode_s": 3.0}
     res = w.ResidualAction(gym.make("TorsioRide-Both-v0", **kw), base="lqg", span=0.5)
@@ -221,7 +221,8 @@ def test_residual_tells_an_estimator_fed_law_the_damping_applied():
 def test_pretrained_variants_resolve_to_their_folders(tmp_path, monkeypatch):
     """``pretrained`` is agents/pretrained/AXLE_LOAD, ``pretrained:VARIANT`` AXLE_LOAD_VARIANT; a
     missing one is one line naming what is shipped."""
-    from agents import policy_paths, sb3
+    from agents.learning import sb3
+    from agents.runs import paths as policy_paths
 
     for name in ("both_unloaded", "both_unloaded_oracle"):
         (tmp_path / name).mkdir()

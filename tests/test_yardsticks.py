@@ -1,4 +1,4 @@
-"""Yardsticks and statistics of issue 12: agents/stats.py, agents/bound.py, agents/mpc.py."""
+"""Yardsticks and statistics: agents/evaluation/stats.py, agents/evaluation/bound.py, torsioride_env/control/mpc.py."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import torsioride_env  # noqa: F401  (registers TorsioRide-v0)
-from agents import bound as B
-from agents import stats
-from agents.controllers import make_controller
-from agents.evaluation import run_episodes
+from agents.evaluation import bound as B
+from agents.evaluation import stats
+from agents.evaluation.episodes import run_episodes
+from torsioride_env.control.registry import make_controller
 
 
 def _env(axle="front", episode_s=1.0, **kw):
@@ -91,11 +91,14 @@ def test_aggregate_runs_rliable():
     with pytest.raises(ValueError, match="baseline"):
         stats.aggregate_runs(sc, rng, baseline="Z", reps=100)
     assert np.allclose(stats.improvement_score([[0.9, 1.8]], [1.0, 2.0]), [[0.1, 0.1]])
-    from rliable import metrics
+    metrics = pytest.importorskip("rliable.metrics", reason="rliable comes with the dev install")
 
     ties = np.round(sc["C"], 2)  # (with ties)
     for x, y in ((sc["A"], sc["B"]), (sc["C"], sc["B"]), (ties, np.round(sc["B"], 2))):
         assert stats._poi(x, y)[0] == pytest.approx(metrics.probability_of_improvement(x, y), abs=1e-12)
+    for k in sc:  # the point estimates computed without rliable equal rliable's
+        assert out["iqm"][k]["value"] == pytest.approx(metrics.aggregate_iqm(sc[k]), abs=1e-12)
+        assert out["mean"][k]["value"] == pytest.approx(metrics.aggregate_mean(sc[k]), abs=1e-12)
 
 
 # ---------------------------------------------------------------------------------- bound
@@ -154,7 +157,7 @@ def test_bound_below_causal_laws_and_replays_in_the_env(front_problem):
     assert all(res.A8 < v for v in law_a8.values()), (res.A8, law_a8)
     assert res.starts["passive"]["A8"] < res.starts["passive"]["A8_start"]
     # replayed without actuator lag the schedule gives the optimised A(8) (float32 actions)
-    ct_nom = face["model"].ct_bar[P.bars[::2]]
+    ct_nom = face.model.ct_bar[P.bars[::2]]
     act, applied = B.lagged_actions(res.ct, P.ct_min, P.ct_max, ct_nom, 0.0, 0.0)
     kw0 = dict(axle="front", obs_mode="state", episode_s=1.0, max_episode_steps=100, actuator_lag=0.0)
     a8 = run_episodes(B.ScheduleController(act[None]), kw0, [10000])["episodes"][0]["A8"]
@@ -176,14 +179,14 @@ def test_make_problem_validates_inputs(front_problem):
     _, P, face = front_problem
     w = np.zeros((2 * 10 + 1, 8))
     with pytest.raises(ValueError, match="multiple of dt"):
-        B.make_problem(face["model"], face["links"], (face["ct_min"], face["ct_max"]), w, 0.005, 0.012, P.x0)
+        B.make_problem(face.model, tuple(face.links), face.ct_bounds, w, 0.005, 0.012, P.x0)
     with pytest.raises(ValueError, match="x0"):
-        B.make_problem(face["model"], face["links"], (face["ct_min"], face["ct_max"]), w, 0.005, 0.01, P.x0[:5])
+        B.make_problem(face.model, tuple(face.links), face.ct_bounds, w, 0.005, 0.01, P.x0[:5])
     with pytest.raises(ValueError, match="ct_base"):
-        B.make_problem(P.d.__class__.build(face["model"], 0.005), face["links"], (face["ct_min"], face["ct_max"]),
+        B.make_problem(P.d.__class__.build(face.model, 0.005), tuple(face.links), face.ct_bounds,
                        w, 0.005, 0.01, P.x0)
     with pytest.raises(ValueError, match="terrain samples"):
-        B.make_problem(face["model"], face["links"], (face["ct_min"], face["ct_max"]), w[:-1], 0.005, 0.01, P.x0)
+        B.make_problem(face.model, tuple(face.links), face.ct_bounds, w[:-1], 0.005, 0.01, P.x0)
 
 
 @pytest.mark.slow
@@ -199,7 +202,7 @@ def test_bound_30s_episode_within_60s_one_start():
 
 # ---------------------------------------------------------------------------------- MPC
 def test_mpc_horizon_one_is_clipped_lqr():
-    from agents.mpc import SemiActiveMPC
+    from torsioride_env.control.mpc import SemiActiveMPC
 
     env = _env("both", 1.0)
     lqr = make_controller("clipped_lqr", env)
@@ -213,7 +216,7 @@ def test_mpc_horizon_one_is_clipped_lqr():
 
 def test_mpc_horizon_one_is_lqg_on_sensors():
     """On the sensors track the MPC and lqg share the Kalman filter and the design: N = 1 is lqg."""
-    from agents.mpc import SemiActiveMPC
+    from torsioride_env.control.mpc import SemiActiveMPC
 
     env = gym.make("TorsioRide-v0", axle="front", episode_s=1.0)
     lqg = make_controller("lqg", env)
@@ -228,7 +231,7 @@ def test_mpc_horizon_one_is_lqg_on_sensors():
 
 
 def test_mpc_runs_a_batch_on_both_tracks():
-    from agents.mpc import SemiActiveMPC
+    from torsioride_env.control.mpc import SemiActiveMPC
 
     env = _env("front", 0.5)
     kw = dict(axle="front", obs_mode="state", episode_s=0.5, max_episode_steps=50)
@@ -262,7 +265,7 @@ def test_command_bound_improves_its_start_and_replays_exactly_in_the_lagged_env(
     env, P, _ = front_problem
     u = env.unwrapped
     kw = dict(axle="front", obs_mode="state", episode_s=1.0, max_episode_steps=100)
-    from agents.yardstick_eval import Recorder
+    from agents.benchmark.yardsticks import Recorder
 
     rec = Recorder(make_controller("clipped_lqr", env))
     a8_lqr = run_episodes(rec, kw, [10000])["episodes"][0]["A8"]

@@ -12,8 +12,7 @@ import pytest
 import yaml
 
 import torsioride_env
-
-from agents.sb3 import HYPERPARAMS_DIR, load_hyperparams, split_hyperparams
+from agents.learning.recipes import HYPERPARAMS_DIR, load_hyperparams, split_hyperparams
 
 FILES = sorted(HYPERPARAMS_DIR.glob("*.yml"))
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,7 +52,7 @@ def test_zoo_and_train_py_read_the_same_action():
     import gymnasium as gym
     from rl_zoo3.utils import get_wrapper_class
 
-    from agents.sb3 import ActionMap
+    from agents.learning.policies import ActionMap
 
     rng = np.random.default_rng(0)
     for f in FILES:
@@ -75,7 +74,7 @@ RUNNER = textwrap.dedent("""
     for algo, conf, params in CASES:
         for extra in ([], ["-params", *params]):
             t0 = time.time()
-            # the issue's command as written (`-n 2000`; logs/ in the working directory), then a short
+            # the documented command as written (`-n 2000`; logs/ in the working directory), then a short
             # run whose settings let the algorithm take gradient steps within a few hundred steps
             sys.argv = ["rl_zoo3.train", "--algo", algo, "--env", "TorsioRide-v0", "--gym-packages", "torsioride_env",
                         "-conf", conf, "-n", "2000" if not extra else "400", *extra]
@@ -134,7 +133,8 @@ def test_old_and_misplaced_keys_refused_in_files(tmp_path):
     older run (the shipped agents') is still read, to the same wrappers and callbacks."""
     import json
 
-    from agents.sb3 import PRETRAINED_DIR, AgentError
+    from agents.runs.errors import AgentError
+    from agents.runs.paths import PRETRAINED_DIR
 
     base = (HYPERPARAMS_DIR / "oracle" / "sac_clipped_start.yml").read_text()
     for extra, msg in (("  action_param: log_ratio\n", "env_wrapper"), ("  actor_delay: 5\n", "ActorStepSize"),

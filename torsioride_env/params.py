@@ -11,7 +11,7 @@ centre of gravity (CG); :func:`derived_geometry` converts.
 Every value lives in a TOML file in ``torsioride_env/data`` (``unloaded.toml``,
 ``loaded.toml``), each entry a table ``{value, unit, source, bounds?}``.  The paper the
 project implements (Chai, Rakheja, Shangguan) prints no numeric parameters, so most
-values are *identified* by ``python -m torsioride_env.calibrate``; ``source`` says which.
+values are *identified* by ``python -m torsioride_env.paper.calibrate``; ``source`` says which.
 """
 
 from __future__ import annotations
@@ -235,7 +235,7 @@ def _fmt(v: float) -> str:
 
 def write_param_file(path: str | Path, values: Mapping[str, float], sources: Mapping[str, str],
                      bounds: Mapping[str, tuple[float, float]] | None = None, header: str = "") -> None:
-    """Write a parameter TOML file (used by :mod:`torsioride_env.calibrate`)."""
+    """Write a parameter TOML file (used by :mod:`torsioride_env.paper.calibrate`)."""
     bounds = bounds or {}
     lines = [f"# {h}" for h in header.splitlines()] + ["", "[parameters]"]
     for name in PARAM_NAMES:

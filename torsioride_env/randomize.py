@@ -1,4 +1,4 @@
-"""Domain randomisation: a new operating point and a new vehicle at every reset (issue 13).
+"""Domain randomisation: a new operating point and a new vehicle at every reset.
 
 ::
 
@@ -46,6 +46,8 @@ import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+
+from torsioride_env.envs import TorsioRideEnv
 
 from .envs._common import RideFace, row_seeds
 from .envs.config import RideConfig
@@ -146,7 +148,6 @@ class DomainRandomization(gym.Wrapper):
         if seed is None:
             seed = int(self._rng.integers(self.train_seed_limit))
         kw = dict(self._base, **draw)
-        from .envs import TorsioRideEnv
 
         self.env = TorsioRideEnv(kernel=self._kernel, **kw)
         self.current = draw
@@ -170,7 +171,6 @@ class RandomizedVectorEnv(RideFace, VectorEnv):
 
     def __init__(self, num_envs: int = 1, ranges: RandomizationRanges | dict | None = None, kernel=None,
                  train_seed_limit: int = TRAIN_SEED_LIMIT, **kwargs):
-        from .envs import TorsioRideEnv
 
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")

@@ -21,7 +21,7 @@ BLAS threads: every call of the VecEnv (reset, step, the action wrappers and the
 inside it) runs with the BLAS libraries limited to one thread, as ``train.py`` and
 ``evaluate.py`` run (:mod:`torsioride_env.envs._blas`; the counts are restored when the call
 returns, so torch and the user's code keep theirs).  The CLIs also set
-``torch.set_num_threads(1)`` (small networks on few shared cores); a plain-SB3 script may do
+``torch.set_num_threads(1)`` (small networks: one thread is the fastest); a plain-SB3 script may do
 the same.
 
 Adapter semantics (:class:`GymVectorToSB3`):
@@ -56,6 +56,10 @@ import numpy as np
 from gymnasium import error as gym_error
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+import torsioride_env  # noqa: F401  (registers the TorsioRide ids)
+from torsioride_env.randomize import RandomizedVectorEnv
+from torsioride_env.wrappers import vector_mirror
 
 from .envs._blas import blas_limited
 
@@ -214,16 +218,12 @@ def make_vector_env(env_id: str = "TorsioRide-v0", n_envs: int = 1, wrapper_clas
     domain-randomised vehicles (:class:`torsioride_env.randomize.RandomizedVectorEnv`) instead."""
     import gymnasium as gym
 
-    import torsioride_env  # noqa: F401  (the registrations)
-    from .wrappers import vector_mirror
-
     if int(n_envs) != n_envs or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
     # no max_episode_steps: the environment truncates itself at episode_s
     if randomize is None:
         venv = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **env_kwargs)
     else:
-        from .randomize import RandomizedVectorEnv
 
         venv = RandomizedVectorEnv(int(n_envs), randomize, **{**gym.spec(env_id).kwargs, **env_kwargs})
     for cls, cls_kw in _wrapper_list(wrapper_class, wrapper_kwargs):

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from torsioride_env.model import _body_maps  # body kinematics
+
 from . import iso2631, terrain
 from .model import SEAT_OUTPUTS, RideModel
 from .params import VehicleParams
@@ -136,7 +138,6 @@ def state_eig(model: RideModel) -> tuple[np.ndarray, np.ndarray]:
 
 def _energy_split(model: RideModel, v: np.ndarray) -> np.ndarray:
     """(len(ENERGY_GROUPS), k) kinetic-energy fractions of k full-coordinate velocity vectors."""
-    from .model import _body_maps  # body kinematics
 
     maps = _body_maps(model.params)
     e = np.zeros((len(ENERGY_GROUPS), v.shape[1]))

@@ -32,11 +32,10 @@ The base law of a residual
   shape ``(n_links,)``, or ``(N, n_links)`` for a batch of observations in the vector env) for
   the raw observation; an optional ``law.reset()`` is called whenever the wrapped env resets
   (laws with memory, e.g. ADD's acceleration estimate); or
-* a **string**, resolved when the wrapper is built (never at import: this module does not
-  import the ``agents`` package, which sits above the environment layer):
+* a **string**, resolved when the wrapper is built:
 
-  - a built-in controller name of :mod:`agents.controllers` (``"add"``, ``"mixed"``,
-    ``"clipped_lqr"``, ``"skyhook"``...): ``agents.controllers.make_controller(name, env)``;
+  - a built-in controller name of :mod:`torsioride_env.control.registry` (``"add"``, ``"mixed"``,
+    ``"clipped_lqr"``, ``"skyhook"``...): ``torsioride_env.control.registry.make_controller(name, env)``;
   - a dotted name ``"package.module:factory"`` (or ``"package.module.factory"``): the factory is
     imported and called with the unwrapped environment, ``factory(env) -> law``.
 
@@ -60,6 +59,8 @@ import importlib
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import VectorActionWrapper
+
+from torsioride_env.control.registry import make_controller
 
 from .envs._blas import blas_limited
 
@@ -115,18 +116,13 @@ def _check_span(span) -> float:
 def resolve_base(base, env):
     """The base law of a residual (see the module docstring): a callable is returned as it is,
     a string is resolved now (built-in controller name, or ``module:factory`` called with ``env``).
-    Single-threaded BLAS inside, as in the env's own calls (clipped_lqr's Riccati equation:
-    0.2 s instead of 2.5 s with the default threads on a loaded 2-core machine)."""
+    Single-threaded BLAS inside, as in the env's own calls (the Riccati equations of the model-based
+    laws solve about ten times faster single-threaded on a 2-core machine)."""
     if callable(base):
         return base
     if not isinstance(base, str) or not base:
         raise TypeError(f"base must be a callable law or a string, got {base!r}")
     if ":" not in base and "." not in base:
-        try:
-            from agents.controllers import make_controller
-        except ImportError as e:  # pragma: no cover - the agents package ships with torsioride
-            raise ImportError(f"base={base!r} names a controller of agents.controllers, which cannot be imported "
-                              f"({e}); pass a callable law or 'module:factory'") from None
         return make_controller(base, getattr(env, "unwrapped", env))
     mod, _, attr = base.partition(":") if ":" in base else base.rpartition(".")
     try:

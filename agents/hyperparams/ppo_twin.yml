@@ -1,7 +1,7 @@
-# rl-zoo3 format (agents/recipes.py; keys: see sac.yml).  PPO from scratch on the sensors track with
+# rl-zoo3 format (agents/learning/recipes.py; keys: see sac.yml).  PPO from scratch on the sensors track with
 # the passive-twin reward (torsioride_env.twin: the agent's reward minus that of a passive vehicle
 # on the same terrain, for training only; the optimal policy is unchanged and the return's std
-# across terrains falls from 63.5 to 2.19).  The settings of the study in issue 13 ("Measured
+# across terrains falls from 63.5 to 2.19).  The settings of the study ("Measured
 # before filing": -2.54 % [-2.96, -2.17] against passive after 11.8 min, 34M steps, still
 # improving), not yet tuned by tune.py:
 #   gamma 0.998, gae_lambda 1.0  a horizon of seconds: a pulse of soft damping pays over the first

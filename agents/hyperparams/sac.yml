@@ -1,17 +1,17 @@
-# rl-zoo3 format (agents/recipes.py), top-level key = environment id: the default recipe of
+# rl-zoo3 format (agents/learning/recipes.py), top-level key = environment id: the default recipe of
 #   python train.py --axle both            (--algo sac, --hyperparams agents/hyperparams/sac.yml)
 #   python -m rl_zoo3.train --algo sac --env TorsioRide-v0 --gym-packages torsioride_env -conf agents/hyperparams/sac.yml
 # Keys besides SB3's constructor arguments (rl-zoo3's): n_timesteps (default budget), n_envs
 # (vehicles stepped together; train.py: in the native vector env), frame_stack, normalize
 # (VecNormalize kwargs), env_kwargs (TorsioRide-v0 kwargs), env_wrapper (the action wrapper,
-# torsioride_env.wrappers), callback (agents.callbacks).  The "train.py" section at the end:
+# torsioride_env.wrappers), callback (agents.learning.callbacks).  The "train.py" section at the end:
 # train.py's periodic validation, eval_freq (env steps, all vehicles counted) and n_eval_episodes
 # (validation terrains); rl-zoo3 takes these from --eval-freq / --eval-episodes instead.
 # Every shipped file is on the realistic sensors track (TorsioRide-v0's default), the track
 # rl-zoo3 2.9.2 also gives its evaluation env (docs/agents.md, "rl-zoo3"); the oracle-state
 # recipes of the earlier agents are in oracle/.
 #
-# Residual SAC over lqg (the clipped-optimal LQR law fed by the Kalman filter of agents.observer:
+# Residual SAC over lqg (the clipped-optimal LQR law fed by the Kalman filter of torsioride_env.control.observer:
 # the best classic law of the sensors track on every axle set-up), started *at* the law and
 # moved slowly (docs/agents.md, "Pretrained agents"):
 #   InitActorOutput zero_mean  the actor's mean layer starts at 0, i.e. the deterministic policy is the law itself;
@@ -42,8 +42,8 @@ TorsioRide-v0: &recipe
   env_wrapper:  # residual over a classic law: agent output 0 = the law itself (torsioride_env.wrappers)
     - torsioride_env.wrappers.ResidualAction: {base: lqg, span: 0.25, observe_base: true}
   callback:
-    - agents.callbacks.InitActorOutput: {zero_mean: true, log_std: -3}
-    - agents.callbacks.ActorStepSize: {scale: 0.1, delay: 10000}
+    - agents.learning.callbacks.InitActorOutput: {zero_mean: true, log_std: -3}
+    - agents.learning.callbacks.ActorStepSize: {scale: 0.1, delay: 10000}
 # the same recipe under the benchmark's task ids (rl-zoo3: --env TorsioRide-Front-v0 ...)
 TorsioRide-Both-v0: *recipe
 TorsioRide-Front-v0: *recipe

@@ -1,11 +1,11 @@
-# rl-zoo3 format (agents/recipes.py; keys: see sac.yml).  Residual SAC over ADD (the acceleration-driven
+# rl-zoo3 format (agents/learning/recipes.py; keys: see sac.yml).  Residual SAC over ADD (the acceleration-driven
 # damper on the Kalman filter's estimate, sensors track).  Read unchanged by
 #   python train.py --algo sac --hyperparams agents/hyperparams/sac_add.yml
 #   python -m rl_zoo3.train --algo sac --env TorsioRide-v0 --gym-packages torsioride_env -conf agents/hyperparams/sac_add.yml
 # Keys besides SB3's constructor arguments (rl-zoo3's): n_timesteps (default budget), n_envs
 # (vehicles stepped together; train.py: in the native vector env), frame_stack, normalize
 # (VecNormalize kwargs), env_kwargs (TorsioRide-v0 kwargs), env_wrapper (the action wrapper,
-# torsioride_env.wrappers), callback (agents.callbacks).  The "train.py" section at the end:
+# torsioride_env.wrappers), callback (agents.learning.callbacks).  The "train.py" section at the end:
 # train.py's periodic validation, eval_freq (env steps, all vehicles counted) and n_eval_episodes
 # (validation terrains); rl-zoo3 takes these from --eval-freq / --eval-episodes instead.
 # Budget: measured on 2 cores, see docs/agents.md (steps/s) -> n_timesteps fits in 30 min.

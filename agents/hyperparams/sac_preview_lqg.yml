@@ -1,9 +1,9 @@
-# rl-zoo3 format (agents/recipes.py): the rear-axle headline (issue 13, docs/agents.md).
+# rl-zoo3 format (agents/learning/recipes.py): the rear-axle headline (docs/training.md).
 #   python train.py --axle rear --hyperparams agents/hyperparams/sac_preview_lqg.yml
 # sac.yml's recipe (residual SAC started at its law, critic-only first 40k steps, actor lr 0.1x,
 # observing the law's action, sensors track) over preview_lqg instead of lqg: the lqg law plus the
 # optimal feedforward of the rear wheels' terrain, previewed from the Kalman filter's own history of
-# its front-terrain estimates (agents/preview.py).  The observation is the plain sensors one (no
+# its front-terrain estimates (torsioride_env/control/preview.py).  The observation is the plain sensors one (no
 # preview=True entries): the law's memory holds the past.  Why for rear: with sac.yml three of five
 # rear seeds never left lqg (their best validation was the law itself), so its median seed ties lqg.
 TorsioRide-v0: &recipe
@@ -26,8 +26,8 @@ TorsioRide-v0: &recipe
   env_wrapper:  # residual over a classic law: agent output 0 = the law itself (torsioride_env.wrappers)
     - torsioride_env.wrappers.ResidualAction: {base: preview_lqg, span: 0.25, observe_base: true}
   callback:
-    - agents.callbacks.InitActorOutput: {zero_mean: true, log_std: -3}
-    - agents.callbacks.ActorStepSize: {scale: 0.1, delay: 10000}
+    - agents.learning.callbacks.InitActorOutput: {zero_mean: true, log_std: -3}
+    - agents.learning.callbacks.ActorStepSize: {scale: 0.1, delay: 10000}
 # the same recipe under the benchmark's task ids (rl-zoo3: --env TorsioRide-Front-v0 ...)
 TorsioRide-Both-v0: *recipe
 TorsioRide-Front-v0: *recipe

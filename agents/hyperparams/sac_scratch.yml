@@ -1,4 +1,4 @@
-# rl-zoo3 format (agents/recipes.py; keys: see sac.yml).  SAC from scratch on the sensors track:
+# rl-zoo3 format (agents/learning/recipes.py; keys: see sac.yml).  SAC from scratch on the sensors track:
 # no base law, the log-ratio action (agent output 0 = the passive damping, +-1 = Ct_max / Ct_min),
 # a long horizon (gamma 0.99: ~1 s, the body modes' periods).  No frame stack: with VecNormalize
 # below it, SB3's off-policy algorithms store the unstacked original observation in the replay

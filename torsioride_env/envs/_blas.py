@@ -4,8 +4,7 @@ The batched step is a few small BLAS products per control step (at N = 1024 abou
 130 x 200, through numpy's OpenBLAS for ``@`` and SciPy's for the kernel's ``gemm_acc``: two
 libraries, two thread pools).  With the default thread count of a plain Python process these
 products go multi-threaded and the two pools' threads contend with the Python thread and with
-each other: on a 2-core machine N = 256 stepped about 17 x slower than with OMP_NUM_THREADS=1
-(issue 9).  :func:`blas_limited` runs a method with every loaded BLAS library limited to one
+each other: on a 2-core machine N = 256 stepped about 17 x slower than with OMP_NUM_THREADS=1.  :func:`blas_limited` runs a method with every loaded BLAS library limited to one
 thread and restores each library's own count when it returns, so the process outside the
 environment (e.g. torch, numpy in the user's code) keeps its threads.
 

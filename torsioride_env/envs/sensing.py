@@ -1,4 +1,4 @@
-"""The sensors of the ``sensors`` observation track: noise, bias and delay (issue 12, §1).
+"""The sensors of the ``sensors`` observation track: noise, bias and delay.
 
 Units: SI (m/s^2, rad/s, rad); the env's observation holds each value divided by its fixed
 scale (``obs_scale``).  The ``state`` track is the *oracle*: exact and undelayed, none of this
@@ -28,7 +28,7 @@ control instant; at reset the delay line is filled with the reset measurement). 
 actuator model give) are exact.  Observation = clip(scaled delayed value + (bias + noise) / scale,
 -10, 10).
 
-Preview (``preview=True``, axle ``both``; issue 13).  The rear axle meets the front axle's track
+Preview (``preview=True``, axle ``both``).  The rear axle meets the front axle's track
 ``tau = wheelbase / v`` later (2.45 s at 5 km/h with the 3.4 m wheelbase).  :class:`PreviewLine`
 keeps the history of the front axle's measured entries (``axle_acc``, ``bar_rot``, ``bar_rate`` of
 links 1 and 2, exactly as the observation gave them: noisy, biased, delayed) and appends, after
@@ -49,6 +49,9 @@ agree as their clean observations do.
 from __future__ import annotations
 
 import numpy as np
+
+from torsioride_env.envs.task import OBS_CLIP
+from torsioride_env.terrain import kmh_to_ms
 
 #: (noise rms, bias rms) per sensor group, SI (see the module docstring)
 SENSOR_SPECS = {
@@ -148,7 +151,6 @@ def core_sensor_rms(core) -> tuple[np.ndarray, np.ndarray]:
 def sensor_line(core, rows: int) -> SensorLine:
     """A fresh :class:`SensorLine` for ``rows`` vehicles of ``core``: noise, bias and delay of the
     ``sensors`` track (inactive on the oracle ``state`` track)."""
-    from .task import OBS_CLIP
 
     nm, cfg = core.n_meas, core.cfg
     if cfg.obs_mode != "sensors":
@@ -165,7 +167,6 @@ PREVIEW_SIGNALS = ("axle_acc", "bar_rot", "bar_rate")
 def preview_delays(cfg, wheelbase: float) -> np.ndarray:
     """Delays (control steps, ascending, >= 1) of the K = ``cfg.preview_points`` preview samples:
     ``round(k tau / (K Tc))``, ``tau = wheelbase / v`` (m, m/s)."""
-    from ..terrain import kmh_to_ms
 
     K = cfg.preview_points
     tau_steps = wheelbase / kmh_to_ms(cfg.speed_kmh) / cfg.control_period

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
+
+from torsioride_env.envs.render import RideRenderer
 
 from ._blas import blas_limited
-from .core import DEFAULT_CT_RANGE, RideConfig
 from ._common import RideFace, get_core, info_arrays, info_row, make_spaces, post_info_row
+from .core import DEFAULT_CT_RANGE, RideConfig
 from .sensing import preview_line, sensor_line
 
 
@@ -217,7 +219,7 @@ class TorsioRideEnv(RideFace, gym.Env):
                 "episode_time": int(st.ep[0]) * self.config.control_period}
 
     def simulation_inputs(self) -> tuple[np.ndarray, np.ndarray]:
-        """For analysis tools that replay an episode on the model (e.g. ``agents.bound``):
+        """For analysis tools that replay an episode on the model (e.g. ``agents.evaluation.bound``):
         (terrain samples of the episode's record, (T, 8) at the internal step ``dt``, the
         ``simulate.terrain_inputs`` layout; the simulation state now, ``DiscreteRide`` state
         ``(ns,)``: right after ``reset`` the state at the episode start).  Copies.  Only for
@@ -263,7 +265,6 @@ class TorsioRideEnv(RideFace, gym.Env):
             obs = np.hstack([obs, self._preview.reset([0], obs)])
         if self.render_mode is not None:  # the seat trace starts with the episode
             if self._renderer is None:
-                from .render import RideRenderer
 
                 self._renderer = RideRenderer(self)
             self._renderer.reset()

@@ -2,8 +2,8 @@
 
 * :mod:`.tables`    -- the paper's published numbers (Tables 1-2, named modes);
 * :mod:`.vehicle`   -- fixed estimates, free parameters with plausibility bounds, payload model;
-* :mod:`.objective` -- cheap evaluation of the six set-ups and the acceptance bounds;
-* :mod:`.calibrate` -- the global identification (``python -m torsioride_env.calibrate``);
+* :mod:`.objective` -- cheap evaluation of the six set-ups and the calibration targets;
+* :mod:`.calibrate` -- the global identification (``python -m torsioride_env.paper.calibrate``);
 * :mod:`.report`    -- parameter files, docs/parameters.md, docs/calibration_report.json;
 * :mod:`.reproduce` -- ``python evaluate.py --paper`` (Tables 1-2, Fig. 2, modes).
 

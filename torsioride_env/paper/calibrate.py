@@ -1,9 +1,9 @@
-"""Identify the vehicle parameters the paper does not print (``python -m torsioride_env.calibrate``).
+"""Identify the vehicle parameters the paper does not print (``python -m torsioride_env.paper.calibrate``).
 
 The paper (Chai, Rakheja, Shangguan) takes its parameters from Pazooki et al. (2012), which
 prints tables we could not obtain.  This module fits the free parameters of
 :mod:`torsioride_env.paper.vehicle` (plausibility bounds built into their ranges; front and
-rear untied; payload model) to the acceptance bounds of issue 10 -- Table 2 (both loads,
+rear untied; payload model) to the calibration targets -- Table 2 (both loads,
 front/rear/both), the load effect, Table 1's model column and the modes the paper names --
 with the cheap objective of :mod:`torsioride_env.paper.objective` (lexicographic: broken bounds of
 items 1-4 first, then parameters on a bound beyond the 3 of item 5, then hinges, a barrier on the
@@ -35,6 +35,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import differential_evolution, least_squares, minimize
 from scipy.stats import qmc
+
+from torsioride_env.paper import report
+from torsioride_env.params import _data_dir, load_params
 
 from . import objective, vehicle
 
@@ -110,7 +113,6 @@ def search(a, pool, log) -> tuple[np.ndarray, float, dict]:
     else:
         extra = [vehicle.to_unit(X0)]
         if a.warm:
-            from ..params import load_params
 
             extra.append(vehicle.to_unit(vehicle.recover_free(load_params("unloaded"), load_params("loaded"))))
         for path in a.warm_json:
@@ -170,7 +172,7 @@ def polish(u: np.ndarray, f: float, seconds: float, log, t_eval: float = 0.08) -
 
 
 def parse_args(argv):
-    ap = argparse.ArgumentParser(prog="python -m torsioride_env.calibrate", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m torsioride_env.paper.calibrate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--budget-s", type=float, default=3600.0, help="wall-time budget of the search, s (default 3600)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes (default: all cores)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the initial population and the search (default 0)")
@@ -205,8 +207,6 @@ def parse_args(argv):
 
 
 def main(argv=None) -> int:
-    from ..params import _data_dir, load_params
-    from . import report
 
     a = parse_args(argv)
     data_dir = a.out_dir or _data_dir()

@@ -1,4 +1,4 @@
-"""Cheap evaluation of the six set-ups and the acceptance bounds of issue 10 (the fit's objective).
+"""Cheap evaluation of the six set-ups and the calibration targets (the fit's objective).
 
 Units: rms in m/s^2 and rad/s^2, frequencies in Hz, deviations as fractions (model/paper - 1).
 
@@ -6,7 +6,7 @@ Units: rms in m/s^2 and rad/s^2, frequencies in Hz, deviations as fractions (mod
 seat rms values (weighted, unweighted), a_v, A(8), the modes and the peak ratio of the dynamic
 tire force to the static load, on the coarse grid :data:`F_FIT` with modal superposition
 (:func:`torsioride_env.spectral.output_frf_modal`) and weightings evaluated once.
-:func:`checks` turns that into the acceptance bounds (issue 10, items 1-4; item 5's "at most 3
+:func:`checks` turns that into the calibration targets (items 1-4; item 5's "at most 3
 parameters on a bound" is added by :func:`objective`), each with a pass flag and a continuous
 hinge (0 well inside the bound) used by the search; :func:`objective` weighs them lexicographically.
 """
@@ -32,7 +32,7 @@ F_FIT = np.geomspace(0.05, 150.0, 320)
 TIRE_MAX = 0.35
 #: hinges start at this share of each bound (aim a little inside it)
 MARGIN = 0.93
-#: acceptance bounds of issue 10
+#: calibration targets
 B = {"mean_A8": 0.07, "A8": 0.12, "a_v": 0.12, "w": 0.15, "u": 0.25, "w_exc": 0.35, "u_exc": 0.45, "n_exc": 4,
      "median_w": 0.07, "ratio": 0.05, "t1_avA8": 0.07, "t1_w": 0.20, "t1_u": 0.30,
      "z_tol": {"front": 0.45, "rear": 0.45, "both": 0.25}, "z_f": {"front": 2.1, "rear": 2.1, "both": 1.8},
@@ -215,7 +215,7 @@ def _mode_checks(res: dict) -> list[Check]:
 
 
 def checks(res: dict) -> list[Check]:
-    """Acceptance bounds 1-4 of issue 10 and the tire-lift-off plausibility check."""
+    """Calibration targets 1-4 and the tire-lift-off plausibility check."""
     out = _table2_checks(res) + _mode_checks(res)
     t = max(r.tire for r in res.values())
     out.append(Check("P tire force rms <= 0.35 static", t <= TIRE_MAX, 10 * max(0.0, t - TIRE_MAX * 0.95), f"{t:.3f}"))
@@ -239,7 +239,7 @@ def at_bound(u: np.ndarray, tol: float = AT_BOUND_TOL) -> list[str]:
     return [n for n, x in zip(vehicle.NAMES, u) if min(x, 1 - x) < tol]
 
 
-#: lexicographic weights of :func:`objective`: one broken acceptance bound (items 1-4) outweighs
+#: lexicographic weights of :func:`objective`: one broken calibration target (items 1-4) outweighs
 #: any realistic hinge sum, and one parameter on a bound beyond the 3 of item 5 outweighs the
 #: hinges and the tie-breaker, so the search moves parameters off their bounds where that breaks
 #: no bound of items 1-4

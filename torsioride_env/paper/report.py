@@ -52,7 +52,7 @@ def _sources(free: dict) -> tuple[dict, dict, dict, dict]:
 def write_param_files(free: dict, data_dir: Path) -> None:
     pu, pl = vehicle.params_pair(free)
     src, bounds, src_l, bounds_l = _sources(free)
-    hdr = ("torsioride parameter file, written by `python -m torsioride_env.calibrate`.\n"
+    hdr = ("torsioride parameter file, written by `python -m torsioride_env.paper.calibrate`.\n"
            "Units SI; geometry frame: origin on the ground under the front axle, x forward, z up.\n"
            "The paper prints no parameters: 'identified' values are fitted to its Tables 1-2 and modes.")
     write_param_file(data_dir / "unloaded.toml", {n: getattr(pu, n) for n in PARAM_NAMES}, src, bounds,
@@ -152,10 +152,10 @@ def write_parameters_md(path: Path, data_dir: Path, rep: dict) -> None:
     """docs/parameters.md: every parameter with unit, value, bounds and provenance; residuals."""
     s = rep.get("search") or {}
     L = ["# Parameters", "",
-         "Written by `python -m torsioride_env.calibrate` (do not edit by hand). The paper prints no",
+         "Written by `python -m torsioride_env.paper.calibrate` (do not edit by hand). The paper prints no",
          "numeric parameters and its source (Pazooki et al. 2012) could not be obtained, so the values",
-         "below are **identified**: fitted, within the plausibility bounds shown, to the acceptance bounds",
-         "of issue 10 (Table 2 of both loads, the load effect, Table 1's model column, the modes the paper",
+         "below are **identified**: fitted, within the plausibility bounds shown, to the calibration targets",
+         "(Table 2 of both loads, the load effect, Table 1's model column, the modes the paper",
          "names), or **estimates** (fixed, typical of a 12-15 t grapple skidder with 30.5L-32 tires).",
          "Treat them as a plausible vehicle that reproduces the paper's results, not as measured data.",
          "Model: point-contact tires, front and rear parameters untied, payload model of",
@@ -169,7 +169,7 @@ def write_parameters_md(path: Path, data_dir: Path, rep: dict) -> None:
         if s.get("history"):
             L += ["How the shipped set was reached (structural changes tried, best residuals, wall times):", ""]
             L += [f"- {h}" for h in s["history"]] + [""]
-    L += ["Structural changes of issue 10 in this model: point-contact tires (the enveloping filter off), front and",
+    L += ["Structural choices of this model: point-contact tires (the enveloping filter off), front and",
           "rear parameters untied (15 per axle, 14 free on the front axle: Cz_f is an estimate, not identifiable),",
           "payload = carried share on the sprung mass + load-dependent tire stiffness, free coherence exponent.", ""]
     L += _param_table(data_dir)
@@ -186,7 +186,7 @@ def write_parameters_md(path: Path, data_dir: Path, rep: dict) -> None:
     L += ["", f"Identified parameters near a bound (within the objective's {100 * objective.EDGE:g} % barrier, not on it): "
           f"{', '.join(near) or 'none'}."]
     L += [f"- `{n}`: {AT_BOUND_REASONS.get(n, 'the barrier holds it at its edge')}" for n in near]
-    L += ["", "## Acceptance bounds (issue 10), full frequency grid", "", "| bound | met | value |", "|---|---|---|"]
+    L += ["", "## Calibration targets, full frequency grid", "", "| bound | met | value |", "|---|---|---|"]
     L += [f"| {c['name']} | {'yes' if c['ok'] else '**no**'} | {c['detail']} |" for c in rep["checks"]]
     L += ["", "## Residuals: model vs paper, % deviation per cell", ""] + _residual_table(rep["deviation_percent"])
     L += ["", "(w = ISO-weighted rms, u = unweighted (band-limited 0.4-100 Hz) rms.)", "",

@@ -15,6 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from torsioride_env import plots
+from torsioride_env.plots import check_format
+
 from .. import spectral
 from ..model import SEAT_OUTPUTS, SUSPENSIONS, assemble
 from ..params import LOADS, load_params
@@ -98,7 +101,6 @@ def format_tables(doc: dict) -> str:
 def plot_fig2(path: str | Path, speed_kmh: float = SPEED_KMH) -> None:
     """Fig. 2: seat acceleration PSDs (x, y, z, roll) of the unloaded vehicle, front-, rear- and
     both-suspended (exact frequency-domain PSDs); print figure, type by extension (:mod:`..plots`)."""
-    from .. import plots
 
     p = load_params("unloaded")
     f = np.linspace(0.1, 10.0, 1000)
@@ -120,7 +122,6 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     if a.plot is not None:
-        from ..plots import check_format
         try:
             check_format(a.plot)
         except ValueError as e:

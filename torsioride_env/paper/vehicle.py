@@ -44,7 +44,7 @@ FIXED: dict[str, tuple[float, str]] = {
     "h1_r": (0.15, "estimate: links 0.15 m above the axle centre"),
     "Cy_f": (5.0e3, "estimate: radial damping of the bushing (loss factor ~0.1 at 10 Hz)"),
     "Cy_r": (5.0e3, "estimate: radial damping of the bushing (loss factor ~0.1 at 10 Hz)"),
-    "Cz_f": (5.0e3, "estimate: not identifiable (sensitivity: anywhere in 1-30 kN s/m it changes no acceptance bound "
+    "Cz_f": (5.0e3, "estimate: not identifiable (sensitivity: anywhere in 1-30 kN s/m it changes no calibration target "
                     "and the least-squares term by < 0.03 %; in series with stiff front bars); the bushing's radial "
                     "damping Cy (loss factor ~0.1 at 10 Hz)"),
     "seat_y": (0.0, "estimate: seat on the vehicle centre line"),

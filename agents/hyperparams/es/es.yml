@@ -1,8 +1,8 @@
-# From-scratch agent by evolution strategies (agents/es.py): a linear policy on the sensors
+# From-scratch agent by evolution strategies (agents/learning/es.py): a linear policy on the sensors
 # observation and its low-pass filters, no base law, trained on paired terrains.
 #   python train.py --algo es --axle both            (this file is --algo es's default)
 # Not an rl-zoo3 file (rl-zoo3 has no ES; its layout is kept: top-level key = env id).
-# Settings (agents/es.py, module docstring):
+# Settings (agents/learning/es.py, module docstring):
 #   n_timesteps     env steps in all (every vehicle's control steps; iterations = n_timesteps / (2 population x episode steps))
 #   population      P direction pairs per iteration: 2P vehicles, pair i on one training terrain
 #   sigma           exploration std of theta = (W, b) (normalised features: sigma is the std of z from b)

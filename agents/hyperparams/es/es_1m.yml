@@ -1,11 +1,11 @@
-# From-scratch agent by evolution strategies within the issue's budget of 1M env steps
-# (agents/es.py; es.yml's policy and method, shorter episodes, fewer pairs, a larger step):
+# From-scratch agent by evolution strategies within a budget of 1M env steps
+# (agents/learning/es.py; es.yml's policy and method, shorter episodes, fewer pairs, a larger step):
 #   python train.py --algo es --axle both --hyperparams agents/hyperparams/es/es_1m.yml
 # Found by a small search on both axles, seed 0, validation terrains 20000-20015 (A(8) change
-# against passive of the final policy; docs/agents.md "Issue 13"): P=16 pairs, 2 s episodes,
+# against passive of the final policy; docs/training.md): P=16 pairs, 2 s episodes,
 # learning rate 0.01: -11.9 %; 0.02: -16.5 %; 0.04: -20.4 %; 0.08: -21.5 % (this file); P=32, 5 s,
 # 0.02: -12.4 %; P=16, 3 s, 0.04: -20.1 %; 1 s episodes (P=8 or 16, 0.02): -5.7 %, -5.3 %.
-# Settings (agents/es.py, module docstring):
+# Settings (agents/learning/es.py, module docstring):
 #   n_timesteps     env steps in all (every vehicle's control steps; iterations = n_timesteps / (2 population x episode steps))
 #   population      P direction pairs per iteration: 2P vehicles, pair i on one training terrain
 #   sigma           exploration std of theta = (W, b) (normalised features: sigma is the std of z from b)

@@ -35,8 +35,8 @@ TorsioRide-v0: &recipe
   env_wrapper:  # residual over a classic law: agent output 0 = the law itself (torsioride_env.wrappers)
     - torsioride_env.wrappers.ResidualAction: {base: clipped_lqr, span: 0.25}
   callback:
-    - agents.callbacks.InitActorOutput: {zero_mean: true, log_std: -3}
-    - agents.callbacks.ActorStepSize: {scale: 0.1, delay: 10000}
+    - agents.learning.callbacks.InitActorOutput: {zero_mean: true, log_std: -3}
+    - agents.learning.callbacks.ActorStepSize: {scale: 0.1, delay: 10000}
 # the same recipe under the benchmark's task ids (rl-zoo3: --env TorsioRide-Front-v0 ...)
 TorsioRide-Both-v0: *recipe
 TorsioRide-Front-v0: *recipe

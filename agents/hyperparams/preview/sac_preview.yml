@@ -1,9 +1,9 @@
-# rl-zoo3 format (agents/recipes.py): the preview agent (issue 13, docs/agents.md "Preview").
+# rl-zoo3 format (agents/learning/recipes.py): the preview agent (docs/training.md).
 #   python train.py --axle both --hyperparams agents/hyperparams/preview/sac_preview.yml
 # sac.yml's recipe (residual SAC started at its law, critic-only first 40k steps, actor lr 0.1x,
 # observing the law's action) with two changes:
 #   base preview_lqg   the lqg law plus the optimal feedforward of the rear terrain previewed from the
-#                      front axle's Kalman estimate (agents/preview.py), the best causal law with preview;
+#                      front axle's Kalman estimate (torsioride_env/control/preview.py), the best causal law with preview;
 #   preview: true      the policy also sees the front axle's measured signals over the last
 #                      wheelbase / v (envs/sensing.py PreviewLine; 8 points x 6 signals), so it can
 #                      correct the law with what the rear axle is about to meet.
@@ -28,8 +28,8 @@ TorsioRide-v0: &recipe
   env_wrapper:  # residual over a classic law: agent output 0 = the law itself (torsioride_env.wrappers)
     - torsioride_env.wrappers.ResidualAction: {base: preview_lqg, span: 0.25, observe_base: true}
   callback:
-    - agents.callbacks.InitActorOutput: {zero_mean: true, log_std: -3}
-    - agents.callbacks.ActorStepSize: {scale: 0.1, delay: 10000}
+    - agents.learning.callbacks.InitActorOutput: {zero_mean: true, log_std: -3}
+    - agents.learning.callbacks.ActorStepSize: {scale: 0.1, delay: 10000}
 # the same recipe under the benchmark's task ids (rl-zoo3: --env TorsioRide-Front-v0 ...)
 TorsioRide-Both-v0: *recipe
 # train.py's periodic validation (rl-zoo3 never reads this section: it is not an env id;

@@ -1,4 +1,4 @@
-# tune.py search space for PPO (format: agents/search_space.py, docs/tuning.md).  One entry per
+# tune.py search space for PPO (format: agents/learning/search_space.py, docs/tuning.md).  One entry per
 # tuned key of agents/hyperparams/ppo.yml; the file's other keys stay as they are.  With the
 # file's 32 vehicles, n_steps x 32 is a multiple of every batch_size below.
 learning_rate: {type: float, low: 1.0e-5, high: 1.0e-3, log: true}

@@ -1,4 +1,4 @@
-# tune.py search space for TD3 (format: agents/search_space.py, docs/tuning.md).  One entry per
+# tune.py search space for TD3 (format: agents/learning/search_space.py, docs/tuning.md).  One entry per
 # tuned key of agents/hyperparams/td3.yml; the file's other keys stay as they are.
 learning_rate: {type: float, low: 1.0e-5, high: 3.0e-3, log: true}
 batch_size: {type: categorical, choices: [64, 128, 256, 512]}

@@ -1,0 +1,198 @@
+"""Evaluate controllers on TorsioRide-v0 against the passive suspension.
+
+    torsioride-evaluate --axle both --all                       # (or python evaluate.py) every built-in controller
+    torsioride-evaluate --axle both --policy pretrained --all   # ... and the shipped agent
+    torsioride-evaluate --axle rear --controller skyhook --json out.json --plot psd.png
+    torsioride-evaluate --axle both --all --csv runs.csv --export-signals sig.mat --plot psd.pdf
+    torsioride-evaluate --paper [--json PATH] [--plot PATH.pdf] # the paper's tables and Fig. 2
+
+Every controller runs on the same fixed evaluation terrains (seeds 10 000 + SEED + k,
+k < EPISODES; training never uses seeds >= 10 000), so the same command always prints the
+same numbers.  Built-in controllers: passive, best_constant, skyhook_onoff, skyhook,
+groundhook, add, mixed, clipped_lqr (docs/agents.md); passive is always included as the reference.
+A policy folder is loaded without running anything from it (weights only, JSON statistics,
+SHA-256 manifest of the shipped agents); pickled files are refused unless --trust-pickle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from agents.benchmark.aggregate import main_aggregate
+from agents.benchmark.grid import main_grid
+from agents.benchmark.suites import POLICY_ENV_KEYS, controller_results, policy_env_overrides, run_controllers  # noqa: F401 (POLICY_ENV_KEYS re-exported)
+from agents.benchmark.yardsticks import add_bound, track_label, yardstick_report
+from agents.evaluation.design import parse_design
+from agents.evaluation.episodes import eval_seeds, format_table
+from agents.evaluation.outputs import check_paths, write_requested
+from agents.learning.policies import load_policy
+from agents.runs.errors import AgentError
+from agents.runs.files import RunFileError
+from torsioride_env import paper
+from torsioride_env.control.registry import BUILTIN
+from torsioride_env.envs.config import AXLES  # the environment's own lists
+from torsioride_env.params import LOADS
+from torsioride_env.sb3 import EVAL_SEED_BASE
+
+
+def parse_args(argv, prog: str = "torsioride-evaluate"):
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--paper", action="store_true", help="the paper's frequency-domain results (torsioride_env.paper)")
+    p.add_argument("--axle", default="both", help="front, rear or both (default both)")
+    p.add_argument("--load", default="unloaded", help="unloaded (default) or loaded")
+    p.add_argument("--speed-kmh", type=float, default=None, help="forward speed, km/h (default: the env's, 5)")
+    p.add_argument("--policy", default=None, metavar="PATH|pretrained[:VARIANT]",
+                   help="SB3 run folder or model .zip, or 'pretrained' (agents/pretrained/AXLE_LOAD), "
+                        "'pretrained:VARIANT' (agents/pretrained/AXLE_LOAD_VARIANT, e.g. oracle)")
+    p.add_argument("--controller", action="append", default=None, metavar="NAME",
+                   help="built-in controller (repeatable, or comma-separated)")
+    p.add_argument("--all", action="store_true", help="every built-in controller (and --policy if given)")
+    p.add_argument("--obs", default="sensors", choices=("sensors", "state"),
+                   help="evaluation track: sensors (realistic, default) or state (oracle); clipped_lqr always "
+                        "runs on state, lqg on sensors")
+    p.add_argument("--bound-seconds", type=float, default=None,
+                   help="L-BFGS-B seconds per terrain of the 'bound' controller (default 40)")
+    p.add_argument("--seed", type=int, default=0, help="offset of the evaluation terrain seeds (10000 + seed + k)")
+    p.add_argument("--episodes", type=int, default=16, help="number of evaluation terrains (default 16)")
+    p.add_argument("--episode-s", type=float, default=None, help="episode length in s (default: the env's)")
+    p.add_argument("--json", default=None, metavar="PATH", help="write the results as JSON")
+    p.add_argument("--plot", default=None, metavar="PATH.{pdf,svg,png}",
+                   help="print figures (7 in wide): PSDs of the band-limited seat accelerations in PATH, of the "
+                        "ISO-weighted ones in STEM_weighted.EXT, weighted 1/3-octave band rms in STEM_third_octave.EXT")
+    p.add_argument("--csv", default=None, metavar="PATH", help="metrics per controller and terrain as CSV (agents/evaluation/outputs.py)")
+    p.add_argument("--export-signals", default=None, metavar="PATH.{npz,mat,csv}",
+                   help="seat time histories (raw, weighted, band-limited) and damping of every controller, every terrain")
+    p.add_argument("--design", default="nominal", metavar="nominal|matched|KEY=VALUE,...",
+                   help="model the model-based controllers are designed on (agents/evaluation/design.py): the nominal "
+                        "vehicle (default), the evaluated one ('matched'), or nominal values overridden")
+    p.add_argument("--jobs", type=int, default=1, help="processes running groups of controllers (default 1)")
+    p.add_argument("--grid", nargs="?", const="default", default=None, metavar="FILE",
+                   help="generalisation grid: the default cells (agents/benchmark/grid.py) or a YAML/JSON list of cells")
+    p.add_argument("--runs", action="append", default=None, metavar="[NAME=]GLOB",
+                   help="training run folders (repeatable: one group of seeds each) for --aggregate")
+    p.add_argument("--aggregate", action="store_true", help="rliable aggregate of the --runs groups over seeds")
+    p.add_argument("--baseline", default=None, metavar="NAME",
+                   help="--aggregate: probability of improvement over this group or built-in controller")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="allow a policy folder's pickled files (old format: they can run arbitrary code)")
+    return p.parse_args(argv)
+
+
+def _check_args(args) -> str | None:
+    if args.axle not in AXLES:
+        return f"unknown axle {args.axle!r}; choose from {', '.join(AXLES)}"
+    if args.load not in LOADS:
+        return f"unknown load {args.load!r}; choose from {', '.join(LOADS)}"
+    if args.episodes < 1:
+        return f"--episodes must be >= 1, got {args.episodes}"
+    if not (0 <= EVAL_SEED_BASE + args.seed and EVAL_SEED_BASE + args.seed + args.episodes <= 2**32):
+        return (f"--seed must be >= {-EVAL_SEED_BASE} (terrain seeds {EVAL_SEED_BASE} + SEED + k are "
+                f"non-negative 32-bit integers), got {args.seed}")
+    if args.jobs < 1:
+        return f"--jobs must be >= 1, got {args.jobs}"
+    if args.aggregate != bool(args.runs):
+        return "--aggregate needs --runs GLOB and --runs needs --aggregate"
+    if args.baseline is not None and not args.aggregate:
+        return "--baseline applies to --aggregate only"
+    for name, v in (("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            return f"{name} must be a finite number > 0, got {v}"
+    return None
+
+
+def main(argv=None, prog: str = "torsioride-evaluate") -> int:
+    """The command line; returns the exit status (errors: one line on stderr, status 2)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+
+    def fail(msg: str, code: int = 2) -> int:
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        return code
+
+    if "--paper" in argv:
+        return int(paper.main(argv) or 0)
+    args = parse_args(argv, prog)
+    err = _check_args(args)
+    if err:
+        return fail(err)
+    known = BUILTIN + ("bound",)  # (the non-causal yardstick: agents.benchmark.yardsticks)
+    names: list[str] = []
+    for c in args.controller or []:
+        names += [s.strip() for s in c.split(",") if s.strip()]
+    for n in names:
+        if n not in known:
+            return fail(f"unknown controller {n!r}; choose from {', '.join(known)} (or --policy PATH)")
+    if args.all or (not names and args.policy is None):
+        names = [n for n in known if n not in ("mpc", "bound")] + [n for n in names if n in ("mpc", "bound")]
+    if "passive" not in names:
+        names.insert(0, "passive")
+    names = list(dict.fromkeys(names))
+    err = check_paths(args)
+    if err:
+        return fail(err)
+    try:
+        import torch
+        from threadpoolctl import threadpool_limits
+
+        torch.set_num_threads(1)  # tiny networks: more threads only add overhead
+        with threadpool_limits(limits=1, user_api="blas"):  # the env's small products: 1 BLAS thread
+            return evaluate(args, names, prog)
+    except KeyboardInterrupt:
+        return fail("interrupted", 130)
+    except Exception as e:  # noqa: BLE001 - user-facing: one line, no traceback
+        if isinstance(e, (AgentError, RunFileError, ValueError, OSError)):
+            return fail(str(e).splitlines()[0] if str(e) else type(e).__name__)
+        raise
+
+
+def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
+
+    base = {"axle": args.axle, "load": args.load}
+    if args.speed_kmh is not None:
+        base["speed_kmh"] = args.speed_kmh
+    if args.episode_s is not None:
+        base["episode_s"] = args.episode_s
+    seeds = eval_seeds(args.episodes, args.seed)
+    design = parse_design(args.design)
+    log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731 - progress on stderr
+    if args.aggregate:
+        return main_aggregate(args, names if (args.controller or args.all) else ["passive"], base, seeds, design, log)
+    if args.grid is not None:
+        return main_grid(args, names, base, seeds, design, log)
+    policy = load_policy(args.policy, args.axle, args.load, trust_pickle=args.trust_pickle) if args.policy else None
+    if policy is not None and policy_env_overrides(policy):
+        print(f"{prog}: note: the policy runs with its training settings {policy_env_overrides(policy)}", file=sys.stderr)
+    want_bound = "bound" in names
+    record = args.plot is not None or args.export_signals is not None
+    run = run_controllers([n for n in names if n != "bound"], base, seeds, policy, design, record_seat=record,
+                          jobs=args.jobs, log=log, track=args.obs, record_schedules=want_bound)
+    bound_record = add_bound(run, base, args.obs, seeds, args.bound_seconds, log) if want_bound else None
+    results = controller_results(run)
+    if bound_record is not None:
+        results["bound"]["bound"] = bound_record
+    tracks = dict(run.get("obs_modes", {}))
+    c = run["config"]  # the environment's validated configuration
+    config = {"axle": args.axle, "load": args.load, "speed_kmh": c.speed_kmh,
+              "episodes": args.episodes, "seeds": seeds, "terrain_seeds": seeds, "env_kwargs": base,
+              "episode_s": c.episode_s, "control_period": c.control_period, "actuator_lag": c.actuator_lag,
+              "ct_range": c.ct_range, "envs": run["envs"], "policy": args.policy, "design": design,
+              "statistics": STATISTICS_NOTE}
+    print(f"TorsioRide-v0 axle={args.axle} load={args.load}, {args.episodes} evaluation terrains "
+          f"(seeds {seeds[0]}..{seeds[-1]}), track {track_label(args.obs)}")
+    print(yardstick_report(results, tracks, config, args.obs, format_table))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"controllers": results, "config": config}, indent=2, default=float))
+        print(f"wrote {args.json}")
+    write_requested(args, {"episodes": run["episodes"], "meta": run["meta"], "signals": run["signals"]},
+                    seeds, config, prog)
+    return 0
+
+
+#: what the statistics of the JSON are (written into its config)
+STATISTICS_NOTE = ("A8: rms over the terrains (A(8) of the concatenated record); A8_ci: 95 % BCa bootstrap over "
+                   "terrains; change_vs_passive: 100 (A8 / A8_passive - 1), terrains resampled in pairs; gap_closed: "
+                   "(A8_passive - A8) / (A8_passive - A8_bound), null without bound; seeded (agents.benchmark.suites.STATS_SEED)")

@@ -1,0 +1,218 @@
+"""Running controllers on the fixed evaluation terrains and summarising the ride metrics.
+
+Evaluation terrains: episode k uses terrain seed ``seed_base + k`` (default 10 000 + k,
+:data:`torsioride_env.sb3.EVAL_SEED_BASE`); training only ever uses seeds below 10 000 and the
+periodic EvalCallback of ``train.py`` uses 20 000 + k.  All episodes are stepped together in
+the environment's native vector implementation (which reproduces single environments
+exactly), one vehicle per terrain, so a run is deterministic.
+
+Aggregation over episodes of equal length: rms values are combined as
+``sqrt(mean(rms_k^2))`` (the rms over the concatenated record), a_v and A(8) likewise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import torsioride_env  # noqa: F401  (registers the TorsioRide ids)
+from torsioride_env.control.face import env_config
+from torsioride_env.sb3 import EVAL_SEED_BASE
+
+AXES = ("x", "y", "z", "roll", "pitch")
+ENV_ID = "TorsioRide-v0"
+
+
+
+def make_vec_env(num_envs: int, **env_kwargs):
+    """The native vector environment (``vectorization_mode="vector_entry_point"``)."""
+    import gymnasium as gym
+
+    env_kwargs = with_time_limit(env_kwargs)
+    return gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point", **env_kwargs)
+
+
+def with_time_limit(env_kwargs: dict) -> dict:
+    """Add the matching ``max_episode_steps`` when ``episode_s`` / ``control_period`` are given
+    (the registered limit, 3000, is that of the default 30 s / 10 ms)."""
+    kw = dict(env_kwargs)
+    if ("episode_s" in kw or "control_period" in kw) and "max_episode_steps" not in kw:
+        kw["max_episode_steps"] = int(round(float(kw.get("episode_s", 30.0)) / float(kw.get("control_period", 0.01))))
+    return kw
+
+
+def _row(v, i):
+    """Entry i of a vector-env info value (array, or dict of arrays)."""
+    if isinstance(v, dict):
+        return {k: float(np.asarray(x)[i]) for k, x in v.items() if not k.startswith("_")}
+    return np.asarray(v)[i]
+
+
+#: the per-step signals ``run_episodes(record_seat=True)`` keeps (info keys; (n, 5) each, ``ct_applied`` (n, links))
+SIGNAL_KEYS = ("seat_acc", "seat_weighted", "seat_unweighted", "ct_applied")
+
+
+def step_signals(infos: dict, n: int) -> dict:
+    """The :data:`SIGNAL_KEYS` of this control instant that the environment reports, (n, k) copies."""
+    return {k: np.asarray(infos[k], float).reshape(n, -1).copy() for k in SIGNAL_KEYS if k in infos}
+
+
+def reset_with_seeds(venv, seeds):
+    """``venv.reset`` giving vehicle i the terrain seed ``seeds[i]``: an int when the seeds are
+    consecutive (Gymnasium's convention, vehicle i gets seed + i), else the list."""
+    seeds = [int(s) for s in seeds]
+    if seeds == list(range(seeds[0], seeds[0] + len(seeds))):
+        return venv.reset(seed=seeds[0])
+    return venv.reset(seed=seeds)
+
+
+def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bool = False,
+                 venv=None) -> dict:
+    """Run ``controller`` for one episode on each terrain seed; return per-episode metrics."""
+    n = len(seeds)
+    own = venv is None
+    if own:
+        venv = make_vec_env(n, **env_kwargs)
+    try:
+        if hasattr(controller, "reset"):
+            controller.reset()
+        obs, _ = reset_with_seeds(venv, seeds)
+        done = np.zeros(n, bool)
+        final: list[dict | None] = [None] * n
+        power_sq = np.zeros(n)
+        power_sum = np.zeros(n)
+        travel_sq = np.zeros(n)
+        travel_max = np.zeros(n)
+        links = env_config(venv).links  # (0-1 front, 2-3 rear)
+        link_sq, link_max = np.zeros((n, len(links))), np.zeros((n, len(links)))
+        steps = np.zeros(n)
+        seat = [] if record_seat else None
+        while not done.all():
+            act = controller(obs)
+            obs, rew, term, trunc, infos = venv.step(act)
+            live = ~done
+            p = np.asarray(infos["damper_power"], float).reshape(n)  # W, all suspended links
+            power_sq[live] += p[live] ** 2
+            power_sum[live] += p[live]
+            tr = np.abs(np.asarray(infos["bar_rot"], float).reshape(n, -1))  # rad, chassis-side bars
+            travel_sq[live] += np.mean(tr ** 2, axis=1)[live]
+            travel_max[live] = np.maximum(travel_max[live], tr.max(axis=1)[live])
+            link_sq[live] += tr[live] ** 2
+            link_max[live] = np.maximum(link_max[live], tr[live])
+            steps[live] += 1
+            if record_seat:
+                seat.append(step_signals(infos, n))
+            ended = (np.asarray(term) | np.asarray(trunc)) & live
+            for i in np.flatnonzero(ended):
+                final[i] = {"A8": float(_row(infos["A8"], i)), "a_v": float(_row(infos["a_v"], i)),
+                            "weighted": _row(infos["rms_weighted"], i),
+                            "unweighted": _row(infos["rms_unweighted"], i),
+                            "terminated": bool(np.asarray(term)[i]),
+                            "stop_hits": int(_row(infos["travel"], i)["stop_hits"]) if "travel" in infos else None,
+                            "stop_hits_link": (np.asarray(infos["stop_hits_link"])[i].tolist()
+                                               if "stop_hits_link" in infos else None)}
+            done |= ended
+    finally:
+        if own:
+            venv.close()
+    st = np.maximum(steps, 1)
+    for i in range(n):
+        final[i]["seed"] = int(seeds[i])
+        final[i]["steps"] = int(steps[i])
+        final[i]["damper_power_rms"] = float(np.sqrt(power_sq[i] / st[i]))
+        final[i]["damper_power_mean"] = float(power_sum[i] / st[i])
+        final[i]["travel_rms"] = float(np.sqrt(travel_sq[i] / st[i]))
+        final[i]["travel_max"] = float(travel_max[i])
+        final[i]["travel_axle"] = _per_axle(links, link_sq[i] / st[i], link_max[i], final[i].pop("stop_hits_link"))
+    out = {"episodes": final}
+    if record_seat and seat:
+        # (n, T, k) per signal; equal-length episodes (the evaluation's); "seat" = the raw seat_acc
+        out["signals"] = {k: np.stack([s[k] for s in seat], axis=1) for k in seat[0]}
+        out["seat"] = out["signals"]["seat_acc"]
+    return out
+
+
+def _per_axle(links, ms, peak, hits) -> dict:
+    """Travel of one episode per suspended axle: mean square, peak (rad, chassis-side bars) and
+    end-stop hits (both bars of each link; None if the env does not report them)."""
+    out = {}
+    for axle, lk in (("front", (0, 1)), ("rear", (2, 3))):
+        idx = [k for k, link in enumerate(links) if link in lk]
+        if idx:
+            out[axle] = {"ms": float(np.mean(ms[idx])), "peak_rad": float(np.max(peak[idx])),
+                         "stop_hits": None if hits is None else int(sum(hits[k] for k in idx))}
+    return out
+
+
+def _travel(episodes: list[dict]) -> dict:
+    """``travel`` of a summary: rms (over the episodes, as the other rms values) and peak bar rotation
+    (rad, the chassis-side bar of each suspended link) and the end-stop hits (all suspended bars,
+    summed over the episodes), in total and per axle; None for episodes without travel data."""
+    def hits(vals):
+        return None if any(v is None for v in vals) else int(sum(vals))
+
+    if any(e.get("travel_rms") is None or "travel_axle" not in e for e in episodes):
+        return None  # (episodes not from run_episodes, e.g. benchmarks/semi_active_bound.py)
+
+    out = {"rms_rad": float(np.sqrt(np.mean([e["travel_rms"] ** 2 for e in episodes]))),
+           "peak_rad": max(e["travel_max"] for e in episodes), "stop_hits": hits([e["stop_hits"] for e in episodes])}
+    out["per_axle"] = {ax: {"rms_rad": float(np.sqrt(np.mean([e["travel_axle"][ax]["ms"] for e in episodes]))),
+                            "peak_rad": max(e["travel_axle"][ax]["peak_rad"] for e in episodes),
+                            "stop_hits": hits([e["travel_axle"][ax]["stop_hits"] for e in episodes])}
+                       for ax in episodes[0]["travel_axle"]}
+    return out
+
+
+def summarise(episodes: list[dict]) -> dict:
+    """Combine per-episode metrics (equal-length episodes) into one set of numbers."""
+    def q(vals):
+        vals = [v for v in vals if v is not None]
+        return float(np.sqrt(np.mean(np.square(vals)))) if vals else None
+
+    out = {
+        "A8": q([e["A8"] for e in episodes]),
+        "a_v": q([e["a_v"] for e in episodes]),
+        "weighted": {a: q([e["weighted"][a] for e in episodes]) for a in AXES},
+        "unweighted": {a: q([e["unweighted"][a] for e in episodes]) for a in AXES},
+        "damper_power_rms": q([e["damper_power_rms"] for e in episodes]),
+        "damper_power_mean": (float(np.mean([e["damper_power_mean"] for e in episodes]))
+                              if episodes[0]["damper_power_mean"] is not None else None),
+        "travel_rms": q([e["travel_rms"] for e in episodes]),
+        "travel_max": (float(max(e["travel_max"] for e in episodes))
+                       if episodes[0]["travel_max"] is not None else None),
+        # bar travel (chassis-side bar of each suspended link, rad) and end-stop hits (all bars, summed)
+        "travel": _travel(episodes),
+        "A8_per_episode": [e["A8"] for e in episodes],
+        "seeds": [e["seed"] for e in episodes],
+    }
+    return out
+
+
+def eval_seeds(episodes: int, seed: int = 0) -> list[int]:
+    """Evaluation terrain seeds: EVAL_SEED_BASE + seed + k, k < episodes."""
+    return [EVAL_SEED_BASE + int(seed) + k for k in range(int(episodes))]
+
+
+def add_changes(results: dict) -> None:
+    """Add ``A8_change_pct`` (against passive) to every controller's summary."""
+    ref = results.get("passive", {}).get("A8")
+    for r in results.values():
+        r["A8_change_pct"] = None if not ref else 100.0 * (r["A8"] - ref) / ref
+
+
+def format_table(results: dict) -> str:
+    """Plain-text table of the summaries (one row per controller)."""
+    w = max([15] + [len(n) + 1 for n in results])  # (names may carry their track)
+    head = (f"{'controller':<{w}}" + "".join(f"{'aw_' + a:>9}" for a in AXES) + f"{'a_v':>8}{'A(8)':>8}{'dA8 %':>8}"
+            + f"{'P_rms W':>10}{'trav rad':>10}")
+    lines = [head, "-" * len(head)]
+    for name, r in results.items():
+        ch = r.get("A8_change_pct")
+        p = r.get("damper_power_rms")
+        t = r.get("travel_rms")
+        lines.append(f"{name:<{w}}" + "".join(f"{r['weighted'][a]:9.4f}" for a in AXES) + f"{r['a_v']:8.4f}{r['A8']:8.4f}"
+                     + (f"{ch:+8.1f}" if ch is not None else f"{'':>8}")
+                     + (f"{p:10.1f}" if p is not None else f"{'n/a':>10}")
+                     + (f"{t:10.4f}" if t is not None else f"{'n/a':>10}"))
+    lines.append("weighted rms: m/s^2 (x, y, z; Wd, Wd, Wk), rad/s^2 (roll, pitch; We); a_v, A(8) in m/s^2; "
+                 "dA8 against passive")
+    return "\n".join(lines)

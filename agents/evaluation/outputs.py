@@ -1,0 +1,199 @@
+"""Files for engineers from one evaluation: a per-terrain metrics table (``evaluate.py --csv``)
+and the seat time histories of every controller (``evaluate.py --export-signals``).
+
+Both are built from what :func:`agents.evaluation.episodes.run_episodes` returns for each controller (the
+per-terrain results the JSON summary is made of), so every controller the evaluation runs
+appears, new ones included.  Units: SI; translational accelerations m/s^2, rotational rad/s^2,
+damping N m s/rad, time s (from the episode start; sample k is the control instant
+``(k + 1) * control_period``, when the metrics are sampled).
+
+CSV columns (one row per controller and terrain): the identifying columns (``controller``,
+``axle``, ``load``, ``obs_mode``, ``speed_kmh``, ``episode_s``, ``seed``: the terrain seed, and
+any extra ones the caller names, e.g. a sensing track), then ``A8``, ``a_v``, ``rms_w_AXIS``
+(ISO 2631-1 weighted rms: Wd for x, y, Wk for z, We for roll, pitch) and ``rms_u_AXIS``
+(unweighted, band-limited 0.4-100 Hz) for AXIS in x, y, z, roll, pitch, then ``steps``,
+``terminated``, ``damper_power_rms``, ``damper_power_mean`` (W), ``travel_rms``, ``travel_max`` (rad).
+
+Signal files, by extension:
+
+* ``.npz`` (numpy): ``controllers``, ``axes``, and per controller NAME ``NAME/t`` (T,),
+  ``NAME/seeds`` (E,), ``NAME/seat_acc``, ``NAME/seat_weighted``, ``NAME/seat_unweighted``
+  (E, T, 5), ``NAME/ct_applied`` (E, T, links) and ``NAME/links`` (link numbers, 1-4: front
+  left, front right, rear left, rear right): every evaluation terrain (E of them);
+* ``.mat`` (MATLAB, ``scipy.io.savemat``): one struct per controller with the same fields
+  (``S = load('sig.mat'); S.passive.seat_weighted``; names made valid MATLAB identifiers,
+  the original names in ``controllers``), plus ``axes`` and ``units``;
+* ``.csv``: long format, one row per controller, terrain and instant: ``controller``, ``seed``,
+  ``t``, ``acc_AXIS``, ``aw_AXIS`` (weighted), ``au_AXIS`` (band-limited), ``ct_linkI``.
+
+``seat_weighted`` / ``seat_unweighted`` are the environment's own ISO filter outputs: the rms of
+an episode's exported signal is the ``rms_w_*`` / ``rms_u_*`` of that terrain in the CSV.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+
+import numpy as np
+
+from agents.evaluation.episodes import AXES
+from torsioride_env.control.face import env_config
+from torsioride_env.plots import check_format, seat_figures
+
+SIGNAL_FORMATS = (".npz", ".mat", ".csv")
+_SIGNALS = ("seat_acc", "seat_weighted", "seat_unweighted", "ct_applied")
+
+
+def metric_rows(episodes: dict, ident: dict) -> list[dict]:
+    """CSV rows: ``episodes`` {controller: per-terrain dicts of ``run_episodes``}, ``ident``
+    {controller: identifying columns}; one row per controller and terrain, in run order."""
+    rows = []
+    for name, eps in episodes.items():
+        for e in eps:
+            r = {"controller": name, **ident.get(name, {}), "seed": e["seed"], "A8": e["A8"], "a_v": e["a_v"]}
+            r.update({f"rms_w_{a}": e["weighted"][a] for a in AXES})
+            r.update({f"rms_u_{a}": e["unweighted"][a] for a in AXES})
+            for k in ("steps", "terminated", "damper_power_rms", "damper_power_mean", "travel_rms", "travel_max"):
+                r[k] = e.get(k)
+            rows.append(r)
+    return rows
+
+
+def write_csv(path, rows: list[dict]) -> None:
+    """Rows (dicts) as CSV; the columns are the union of the rows' keys in first-seen order."""
+    cols = list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def signal_set(res_signals: dict, seeds: list[int], control_period: float, links) -> dict:
+    """One controller's exported arrays from ``run_episodes(...)["signals"]`` ((E, T, k) each);
+    ``links``: the env's suspended links (0-3), exported as link numbers 1-4."""
+    T = next(iter(res_signals.values())).shape[1]
+    out = {"t": control_period * np.arange(1, T + 1), "seeds": np.asarray(seeds, dtype=np.int64),
+           "links": np.asarray(links, dtype=np.int64) + 1}
+    out.update({k: np.asarray(res_signals[k]) for k in _SIGNALS if k in res_signals})
+    return out
+
+
+def matlab_name(name: str, taken: set) -> str:
+    """A valid, unused MATLAB identifier for a controller name (letters first, <= 63 chars)."""
+    s = re.sub(r"\W", "_", name)
+    if not re.match(r"[A-Za-z]", s):
+        s = "c_" + s
+    s, base, k = s[:63], s[:60], 1
+    while s in taken:
+        s, k = f"{base}_{k}", k + 1
+    taken.add(s)
+    return s
+
+
+def write_signals(path, sets: dict) -> None:
+    """Write ``sets`` {controller: :func:`signal_set`} in the format of ``path``'s extension."""
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext not in SIGNAL_FORMATS:
+        raise ValueError(f"--export-signals: unknown format {path.suffix!r}; use one of {', '.join(SIGNAL_FORMATS)}")
+    names = list(sets)
+    if ext == ".npz":
+        arrays = {f"{n}/{k}": v for n, s in sets.items() for k, v in s.items()}
+        with open(path, "wb") as fh:  # (an open file: np.savez would append .npz to other names)
+            np.savez_compressed(fh, controllers=np.array(names), axes=np.array(AXES), **arrays)
+    elif ext == ".mat":
+        from scipy.io import savemat
+
+        taken: set = {"controllers", "axes", "units"}
+        doc = {matlab_name(n, taken): s for n, s in sets.items()}
+        units = ("t: s; seat_acc, seat_weighted, seat_unweighted: m/s^2 (x, y, z), rad/s^2 (roll, pitch); "
+                 "ct_applied: N m s/rad; arrays (terrain, time, axis)")
+        savemat(path, {**doc, "controllers": np.array(names, dtype=object), "axes": np.array(AXES, dtype=object),
+                       "units": units}, do_compression=True)
+    else:
+        _write_signal_csv(path, sets)
+
+
+def _write_signal_csv(path: Path, sets: dict) -> None:
+    prefix = {"seat_acc": "acc", "seat_weighted": "aw", "seat_unweighted": "au"}
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        head_done = False
+        for name, s in sets.items():
+            keys = [k for k in _SIGNALS if k in s]
+            if not head_done:
+                head = ["controller", "seed", "t"]
+                for k in keys:
+                    head += ([f"{prefix[k]}_{a}" for a in AXES] if k in prefix else [f"ct_link{i}" for i in s["links"]])
+                w.writerow(head)
+                head_done = True
+            for e, seed in enumerate(s["seeds"]):
+                block = np.hstack([s[k][e] for k in keys])
+                for t, row in zip(s["t"], block):
+                    w.writerow([name, int(seed), repr(float(t))] + [repr(float(x)) for x in row])
+
+
+def check_paths(args) -> str | None:
+    """The one-line error of an output path that cannot be written (missing folder, unknown
+    format), or None; checked before anything runs."""
+
+    for opt in ("json", "plot", "csv", "export_signals"):
+        path = getattr(args, opt, None)
+        if path is None:
+            continue
+        parent = Path(path).resolve().parent
+        if not parent.is_dir():
+            return f"cannot write {path!r}: folder {str(parent)!r} does not exist"
+    if getattr(args, "export_signals", None) is not None and Path(args.export_signals).suffix.lower() not in SIGNAL_FORMATS:
+        return (f"--export-signals: unknown format {Path(args.export_signals).suffix or '(none)'!r} of "
+                f"{args.export_signals!r}; use {', '.join(SIGNAL_FORMATS)}")
+    if getattr(args, "plot", None) is not None:
+        try:
+            check_format(args.plot)
+        except ValueError as e:
+            return f"--plot: {e}"
+    return None
+
+
+def run_meta(venv, args) -> dict:
+    """What the files need to know of a controller's environment: ``ident`` (the identifying CSV
+    columns), ``control_period`` (s) and ``links`` (suspended links, 0-3)."""
+
+    face = env_config(venv)
+    c = face.config
+    ident = {"axle": c.axle, "load": c.load, "obs_mode": c.obs_mode}
+    if getattr(args, "obs", None) is not None:  # a sensing track, where the command line has one
+        ident["obs"] = args.obs
+    ident.update(speed_kmh=c.speed_kmh, episode_s=c.episode_s)
+    return {"ident": ident, "control_period": float(c.control_period), "links": tuple(face.links)}
+
+
+def write_requested(args, run: dict, seeds: list[int], config: dict, prog: str) -> None:
+    """Write the ``--csv``, ``--export-signals`` and ``--plot`` files the command line asks for.
+    ``run``: {"episodes": {controller: run_episodes(...)["episodes"]}, "meta": {controller:
+    :func:`run_meta`}, "signals": {controller: run_episodes(..., record_seat=True)["signals"]}}."""
+    import sys
+
+    episodes, meta = run["episodes"], run["meta"]
+    if getattr(args, "csv", None):
+        rows = metric_rows(episodes, {n: m["ident"] for n, m in meta.items()})
+        write_csv(args.csv, rows)
+        print(f"wrote {args.csv} ({len(rows)} rows: {len(episodes)} controllers x {len(seeds)} terrains)")
+    if not (getattr(args, "export_signals", None) or getattr(args, "plot", None)):
+        return
+    signals = {n: signal_set(s, seeds, meta[n]["control_period"], meta[n]["links"])
+               for n, s in (run.get("signals") or {}).items()}
+    if not signals:
+        print(f"{prog}: warning: the environment reports no seat signals; no --plot / --export-signals file",
+              file=sys.stderr)
+        return
+    if getattr(args, "export_signals", None):
+        write_signals(args.export_signals, signals)
+        print(f"wrote {args.export_signals}")
+    if getattr(args, "plot", None):
+
+        title = f"axle={config['axle']}, {config['load']}, {config['speed_kmh']:g} km/h"
+        for p in seat_figures(signals, args.plot, title):
+            print(f"wrote {p}")

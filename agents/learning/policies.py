@@ -1,0 +1,279 @@
+"""Trained agents as ordinary ``obs -> action`` controllers: SB3 run folders, model archives, the
+shipped agents (``pretrained``) and the ES linear policies.
+
+Run folder (written by ``train.py`` / :mod:`agents.experiment`; every file atomically)::
+
+    config.json             exact configuration, hyperparameters, spaces, command line, versions
+    progress.json           steps done, best validation return, replay-buffer record
+    model.zip               final model              vecnormalize.json       its VecNormalize stats
+    best_model.zip          best on validation seeds best_vecnormalize.json  stats saved with it
+    evaluations.npz         EvalCallback log (timesteps, per-episode returns / lengths)
+    eval_log.csv            one line per periodic evaluation
+    final_eval.json         agent vs passive on the evaluation terrains (the printed table)
+    tb/                     TensorBoard logs
+
+Loading never runs code from the folder: the model is rebuilt from config.json
+(:func:`build_model`) and only its weights are read from the archive (:func:`restore_weights`,
+``load_from_zip_file(load_data=False)``, ``torch.load(weights_only=True)``); pickled files of the
+old format are refused unless ``trust_pickle`` (convert them: ``python -m agents.convert``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from agents.learning.es import LinearPolicyController, load_linear_policy
+from agents.learning.recipes import ALGOS, algo_class, split_hyperparams
+from agents.learning.sb3 import _spaces_env, build_model, check_archive_data, restore_weights
+from agents.runs import paths as policy_paths
+from agents.runs.errors import AgentError  # noqa: F401 (re-exported: agents.sb3.AgentError)
+from agents.runs.files import (  # noqa: F401 (config.json's "spaces")
+    MANIFEST,
+    RunFileError,
+    check_archive,
+    check_regular,
+    read_vecnormalize,
+    refuse_pickle,
+    spaces_from_record,
+    spaces_record,
+    verify_manifest,
+)
+from agents.runs.paths import (  # noqa: F401
+    PRETRAINED_DIR,
+    _find_vecnormalize,
+    linear_policy_file,
+    read_policy_config,
+    resolve_policy_path,
+)
+from torsioride_env import wrappers as _wrappers
+from torsioride_env.control.base import Controller
+from torsioride_env.control.face import env_action_dim, env_config
+from torsioride_env.control.registry import make_controller
+from torsioride_env.envs.config import DEFAULT_CT_RANGE
+
+# ----------------------------------------------------------------------------- action parametrisation
+ACTION_PARAMS = ("affine", "log_ratio", "residual:<controller>")
+
+RESIDUAL_SPAN = _wrappers.RESIDUAL_SPAN  #: residual agents (default): u = +-1 scales the base damping by ct_range[1] ** +-0.5
+
+def agent_to_env_action(u, action_param: str = "affine", ct_range=DEFAULT_CT_RANGE, base_action=None,
+                        residual_span: float = RESIDUAL_SPAN):
+    """The environment action of an agent output ``u`` in [-1, 1], by the run record's name of
+    its action wrapper (:mod:`torsioride_env.wrappers`, the formulas and units):
+
+    * ``affine``: the environment's own action (u itself, no wrapper);
+    * ``log_ratio``: :class:`~torsioride_env.wrappers.LogRatioAction`;
+    * ``residual:<controller>``: :class:`~torsioride_env.wrappers.ResidualAction` over the
+      classic controller's action ``base_action``, authority ``residual_span``."""
+    if action_param == "affine":
+        return np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0).astype(np.float32)
+    if action_param == "log_ratio":
+        return _wrappers.log_ratio_action(u, ct_range)
+    if action_param.startswith("residual:"):
+        if base_action is None:
+            raise AgentError("a residual policy needs the base controller's action")
+        return _wrappers.residual_action(u, base_action, ct_range, residual_span)
+    raise AgentError(f"unknown action_param {action_param!r}; allowed: {ACTION_PARAMS}")
+
+class ActionMap:
+    """Agent output -> environment action for one environment (binds the residual's base law)."""
+
+    def __init__(self, action_param: str, env, ct_range=DEFAULT_CT_RANGE, residual_span: float | None = None,
+                 design_env=None):  # design_env: the residual's base law is designed on it (agents.design)
+        self.action_param = action_param or "affine"
+        self.ct_range = tuple(ct_range)
+        self.residual_span = RESIDUAL_SPAN if residual_span is None else float(residual_span)
+        if not self.residual_span > 0:
+            raise AgentError(f"residual_span must be > 0, got {residual_span!r}")
+        self.base = None
+        if self.action_param.startswith("residual:"):
+
+            self.base = make_controller(self.action_param.split(":", 1)[1], env if design_env is None else design_env)
+        elif self.action_param not in ("affine", "log_ratio"):
+            raise AgentError(f"unknown action_param {action_param!r}; allowed: {ACTION_PARAMS}")
+
+    def reset(self):
+        if self.base is not None:
+            self.base.reset()
+
+    def base_action(self, raw_obs):
+        """The base law's action for this observation (None without a base law); call once per observation."""
+        return None if self.base is None else np.asarray(self.base(raw_obs), np.float32)
+
+    def apply(self, u, base):
+        """The environment action of agent output ``u`` over the base action ``base`` (from :meth:`base_action`)."""
+        a = agent_to_env_action(u, self.action_param, self.ct_range, base, self.residual_span)
+        if self.base is not None:
+            self.base.applied(a)  # the base law's estimator predicts with the damping really sent
+        return a
+
+    def __call__(self, u, raw_obs):
+        return self.apply(u, self.base_action(raw_obs))
+
+# ----------------------------------------------------------------------------- loaded policies
+class PolicyController(Controller):
+    """An SB3 model as an obs -> action controller (deterministic, VecNormalize stats applied).
+
+    Safe by default: the policy is rebuilt from ``config.json`` (algorithm, hyperparameters,
+    spaces) and only its weights are read from the archive; the normalisation statistics come from
+    a JSON file.  Pickled content (an old ``vecnormalize.pkl``, a folder without ``spaces`` in its
+    config.json) is refused unless ``trust_pickle``."""
+
+    name = "policy"
+
+    def __init__(self, model_path: Path, vecnorm_path: Path | None = None, config: dict | None = None,
+                 trust_pickle: bool = False):
+
+        self.model_path = Path(model_path)
+        self.config = config or {}
+        try:
+            check_archive(self.model_path)
+            pickled_vn = vecnorm_path is not None and Path(vecnorm_path).suffix in (".pkl", ".pickle")
+            if pickled_vn:
+                refuse_pickle(vecnorm_path, trust_pickle)
+            safe = "spaces" in self.config and self.config.get("algo") in ALGOS
+            if not safe:
+                refuse_pickle(self.model_path, trust_pickle, "has no config.json with 'algo' and 'spaces' (old format): "
+                              "only SB3's own loader can read it, and it unpickles the archive's data")
+            self.model = self._load_safe() if safe else self._load_pickled()
+            self.obs_rms = None
+            if pickled_vn:
+                self._read_pickled_vecnormalize(vecnorm_path)
+            elif vecnorm_path is not None:
+                st = read_vecnormalize(vecnorm_path)
+                self.obs_rms = SimpleNamespace(**st["obs_rms"]) if st["norm_obs"] else None
+                self.clip_obs, self.epsilon = st["clip_obs"], st["epsilon"]
+        except RunFileError as e:
+            raise AgentError(str(e)) from None
+        env_cfg = self.config.get("env_kwargs", {})
+        self.obs_mode = env_cfg.get("obs_mode", None)
+        self.frame_stack = int(self.config.get("frame_stack", 1) or 1)
+        self._stack = None
+        self.action_param = self.config.get("action_param", "affine") or "affine"
+        self.residual_span = self.config.get("residual_span")  # None (older runs): RESIDUAL_SPAN
+        hp = self.config.get("hyperparams")
+        self.observe_base = bool(split_hyperparams(hp, self.config.get("algo"))[1].get("observe_base")) \
+            if isinstance(hp, dict) else False  # the residual's base action is part of the observation
+        self._amap = None
+
+    def _load_safe(self):
+        self.algo = self.config["algo"]
+        obs_space, act_space = spaces_from_record(self.config["spaces"])
+        model = build_model(self.config, _spaces_env(obs_space, act_space), inference=True)
+        check_archive_data(self.model_path, model)
+        restore_weights(model, self.model_path)
+        return model
+
+    def _load_pickled(self):
+        algo = self.config.get("algo")
+        err = None
+        for a in ([algo] if algo in ALGOS else list(ALGOS)):
+            try:
+                model = algo_class(a).load(str(self.model_path), device="cpu")
+                self.algo = a
+                return model
+            except Exception as e:  # noqa: BLE001 - SB3 raises many kinds for a bad archive
+                err = e
+        raise AgentError(f"cannot load policy {self.model_path}: {type(err).__name__}: "
+                         f"{str(err).splitlines()[0] if str(err) else ''}")
+
+    def _read_pickled_vecnormalize(self, path) -> None:
+        import pickle
+
+        try:
+            with open(path, "rb") as fh:
+                vn = pickle.load(fh)
+            self.obs_rms = vn.obs_rms if getattr(vn, "norm_obs", False) else None
+            self.clip_obs = float(vn.clip_obs)
+            self.epsilon = float(vn.epsilon)
+        except Exception as e:  # noqa: BLE001
+            raise AgentError(f"corrupt normalisation file {path}: {type(e).__name__}") from None
+
+    def check_env(self, env, design_env=None) -> None:
+        """Raise AgentError if the policy's observation/action shapes do not match ``env``; a residual's
+        base law is designed on ``design_env`` (default ``env``; see agents.design)."""
+        osp = getattr(env, "single_observation_space", None) or env.observation_space
+        a_dim = env_action_dim(env)
+        mo, ma = self.model.observation_space.shape, self.model.action_space.shape
+        if self.frame_stack > 1:
+            mo = (mo[0] // self.frame_stack,)
+        if self.observe_base:
+            mo = (mo[0] - int(ma[0]),)
+        u = env_config(env)
+        if ma != (a_dim,) or mo != osp.shape:
+            trained = self.config.get("env_kwargs", {})
+            raise AgentError(
+                f"policy {self.model_path} does not fit this set-up: it was trained with observation {mo} and action "
+                f"{ma} (axle={trained.get('axle', '?')}, obs_mode={trained.get('obs_mode', '?')}), the environment "
+                f"(axle={u.config.axle}) has observation {osp.shape} and action ({a_dim},)")
+        self._amap = ActionMap(self.action_param, env, self.config.get("env_kwargs", {}).get("ct_range", DEFAULT_CT_RANGE),
+                               self.residual_span, design_env)
+
+    def describe(self):
+        return {"name": "policy", "path": str(self.model_path), "algo": self.algo,
+                "trained_env_kwargs": self.config.get("env_kwargs")}
+
+    def reset(self):
+        self._stack = None
+        if self._amap is not None:
+            self._amap.reset()
+
+    def __call__(self, obs):
+        raw = np.asarray(obs, dtype=np.float32)
+        if self.observe_base:
+            if self._amap is None:
+                raise AgentError("call check_env(env) before using a residual policy (it binds the base law)")
+            base = self._amap.base_action(raw)
+            return self._amap.apply(self.agent_output(np.concatenate([raw, base], axis=-1)), base)
+        act = self.agent_output(raw)
+        if self._amap is None:
+            if self.action_param.startswith("residual:"):
+                raise AgentError("call check_env(env) before using a residual policy (it binds the base law)")
+            return agent_to_env_action(act, self.action_param, self.config.get("env_kwargs", {}).get("ct_range", DEFAULT_CT_RANGE))
+        return self._amap(act, raw)
+
+    def agent_output(self, obs):
+        """The policy's deterministic output u in [-1, 1] (before the action map) for raw observations."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if self.obs_rms is not None:
+            obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
+                          -self.clip_obs, self.clip_obs).astype(np.float32)
+        if self.frame_stack > 1:  # as VecFrameStack: zeros before the first observation, newest last
+            if self._stack is None or self._stack.shape[:-1] != obs.shape[:-1]:
+                self._stack = np.zeros(obs.shape[:-1] + (obs.shape[-1] * self.frame_stack,), np.float32)
+            d = obs.shape[-1]
+            self._stack = np.concatenate([self._stack[..., d:], obs], axis=-1)
+            obs = self._stack
+        act, _ = self.model.predict(obs, deterministic=True)
+        return act
+
+def load_policy(path: str, axle: str, load: str, trust_pickle: bool = False) -> PolicyController:
+    """``--policy PATH|pretrained`` as a controller; files listed in a ``SHA256SUMS`` of the policy's
+    folder or of its parent (``agents/pretrained/SHA256SUMS``) are verified before anything is read."""
+
+    lin = linear_policy_file(path, axle, load)
+    if lin is not None:  # an evolution-strategies policy (agents/es.py): JSON only
+        zp, vn, cfg = lin, None, (lin.parent / "config.json" if (lin.parent / "config.json").is_file() else None)
+    else:
+        zp, vn, cfg = resolve_policy_path(path, axle, load)
+    files = [f for f in (zp, vn, cfg) if f is not None]
+    try:
+        for f in files:
+            check_regular(f, 2**31, "policy file")
+        for folder in (zp.parent, zp.parent.parent):
+            if (folder / MANIFEST).exists():
+                verify_manifest(folder, files)
+                break
+        else:
+            if path == "pretrained" or path.startswith("pretrained:"):
+
+                raise RunFileError(f"{policy_paths.PRETRAINED_DIR / MANIFEST} is missing: the shipped agents cannot be verified")
+    except RunFileError as e:
+        raise AgentError(str(e)) from None
+    if lin is not None:
+
+        return LinearPolicyController(load_linear_policy(lin), source=str(lin), config=read_policy_config(cfg))
+    return PolicyController(zp, vn, read_policy_config(cfg), trust_pickle=trust_pickle)
