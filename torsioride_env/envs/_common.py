@@ -10,9 +10,8 @@ from gymnasium import spaces
 from ..model import SEAT_OUTPUTS
 from . import core as _core
 from ._kernel import resolve_kernel
-from .core import OBS_CLIP, RideConfig, RideCore
 from .sensing import core_sensor_rms, preview_layout
-
+from .core import OBS_CLIP, RideConfig, RideCore
 
 def get_core(cfg: RideConfig, kernel: bool | None = None) -> RideCore:
     """The shared core of a configuration; ``kernel``: see :mod:`._kernel` (None: the

@@ -8,9 +8,9 @@ compiled kernel (``_damper.c``), False forces the numpy path, None reads the env
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
+
+import os
 
 #: environment variable read when ``kernel=None``
 KERNEL_ENV = "TORSIORIDE_KERNEL"

@@ -31,36 +31,25 @@ which may round differently by CPU and BLAS kernel: equal to rounding (docs/envi
 
 from __future__ import annotations
 
+
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .. import iso2631, terrain
-from ..model import assemble
+from ..model import COORDS, SEAT_OUTPUTS, assemble
 from ..params import load_params, perturbed_params
 from ..simulate import DiscreteRide, quasi_static_state
-from ..spectral import EXPOSURE_HOURS
 from ..terrain_stream import TerrainStream
-from ._kernel import pack_consts, resolve_kernel
+from ..spectral import EXPOSURE_HOURS
 from .config import AXLES, DEFAULT_CT_RANGE, N_SUB_MAX, OBS_MODES, RideConfig  # noqa: F401 (re-exported)
-from .fused import FusedSteps, _Sub
-from .linalg import BatchLU, dgemm_capsule
-from .linalg import inv as _inv
-from .linalg import solve as _solve
+from .fused import PREROLL_BLOCK, FusedSteps, _Sub
 from .stops import EndStops
-from .task import (  # noqa: F401 (re-exported)
-    OBS_CLIP,
-    SCALE_ACC,
-    SCALE_ANG,
-    SCALE_BAR_ROT,
-    SCALE_POS,
-    SCALE_RATE,
-    SCALE_ROT_ACC,
-    SCALE_VEL,
-    RideTask,
-    _da,
-)
+from .linalg import BatchLU, dgemm_capsule, inv as _inv, solve as _solve
+from .task import (OBS_CLIP, SCALE_ACC, SCALE_ANG, SCALE_BAR_ROT, SCALE_POS, SCALE_RATE,  # noqa: F401 (re-exported)
+                   SCALE_ROT_ACC, SCALE_VEL, RideTask, _da)
+from ._kernel import pack_consts, resolve_kernel
 
 try:  # the optional compiled damper kernel (setup.py; C source: _damper.c)
     from . import _damper

@@ -8,8 +8,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ._blas import blas_limited
-from ._common import RideFace, get_core, info_arrays, make_spaces, post_info, row_seeds, with_masks
 from .core import RideConfig
+from ._common import RideFace, get_core, info_arrays, make_spaces, post_info, row_seeds, with_masks
 from .sensing import preview_line, sensor_line
 from .torsioride import check_action, check_spec_steps
 
