@@ -1,4 +1,4 @@
-"""How far can ANY controller acting through the torsion bars reduce A(8)? 
+"""How far can ANY controller acting through the torsion bars reduce A(8)?
 
     python benchmarks/semi_active_bound.py [--axle front,rear,both] [--load unloaded]
         [--speed-kmh 5] [--rho-decades -14 -4] [--clipped [--clipped-rho R ...] [--clipped-mech]]

@@ -341,7 +341,8 @@ def test_sac_actor_init_and_actor_step_size_callbacks():
     from stable_baselines3.common.logger import Logger
 
     from agents.learning.callbacks import ActorStepSize, InitActorOutput
-    from agents.learning.sb3 import algo_class, make_sb3_vec_env
+    from agents.learning.recipes import algo_class
+    from agents.learning.sb3 import make_sb3_vec_env
 
     env = make_sb3_vec_env({"axle": "both", "obs_mode": "state", "episode_s": 0.5}, 2, "train",
                            action_param="residual:clipped_lqr", residual_span=0.25)

@@ -171,7 +171,7 @@ def test_crafted_vecnormalize_pickle_refused(policy_copy, tmp_path, capsys):
 def test_safe_loading_gives_identical_actions():
     """The policy rebuilt from config.json + weights only == SB3's own (unpickling) loader."""
     from agents.learning.policies import load_policy
-    from agents.learning.sb3 import algo_class
+    from agents.learning.recipes import algo_class
     from agents.runs.paths import PRETRAINED_DIR
 
     rng = np.random.default_rng(1)
@@ -187,22 +187,23 @@ def test_safe_loading_gives_identical_actions():
 
 
 def test_manifest_verified(tmp_path, monkeypatch):
-    from agents.learning import sb3
+    from agents.learning.policies import load_policy
+    from agents.runs.errors import AgentError
     from agents.runs import paths as policy_paths
     from agents.runs.files import MANIFEST
 
-    pre = copy_run(sb3.PRETRAINED_DIR, tmp_path / "pre")
+    pre = copy_run(policy_paths.PRETRAINED_DIR, tmp_path / "pre")
     monkeypatch.setattr(policy_paths, "PRETRAINED_DIR", pre)
-    sb3.load_policy("pretrained", "front", "unloaded")  # intact copy: verified and loaded
+    load_policy("pretrained", "front", "unloaded")  # intact copy: verified and loaded
     cfg = pre / "front_unloaded" / "config.json"
     cfg.write_text(cfg.read_text() + " ")
-    with pytest.raises(sb3.AgentError, match="SHA-256"):
-        sb3.load_policy("pretrained", "front", "unloaded")
-    with pytest.raises(sb3.AgentError, match="SHA-256"):  # the folder given by path: its parent's manifest
-        sb3.load_policy(str(pre / "front_unloaded"), "front", "unloaded")
+    with pytest.raises(AgentError, match="SHA-256"):
+        load_policy("pretrained", "front", "unloaded")
+    with pytest.raises(AgentError, match="SHA-256"):  # the folder given by path: its parent's manifest
+        load_policy(str(pre / "front_unloaded"), "front", "unloaded")
     (pre / MANIFEST).unlink()
-    with pytest.raises(sb3.AgentError, match="SHA256SUMS is missing"):
-        sb3.load_policy("pretrained", "front", "unloaded")
+    with pytest.raises(AgentError, match="SHA256SUMS is missing"):
+        load_policy("pretrained", "front", "unloaded")
 
 
 def test_shipped_manifest_matches():
@@ -268,7 +269,8 @@ def _make_old_format(run, old):
     """A run folder as train.py wrote it before the safe format (pickles, no spaces)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.learning.sb3 import algo_class, make_sb3_vec_env
+    from agents.learning.recipes import algo_class
+    from agents.learning.sb3 import make_sb3_vec_env
     from agents.runs.files import apply_vecnormalize, read_vecnormalize
 
     copy_run(run, old)

@@ -46,6 +46,21 @@ def test_wheel_contents(wheel):
     text = zipfile.ZipFile(wheel).read(ep).decode()
     assert "torsioride-train = agents.cli.train:main" in text
     assert "torsioride-evaluate = agents.cli.evaluate:main" in text
+    assert "torsioride_env/py.typed" in names  # the package ships its type information
+
+
+def test_wheel_base_requirements_are_what_the_env_train_and_evaluate_need(wheel):
+    """Optuna and its PostgreSQL driver come with the ``tune`` extra, rliable and its pins with ``dev``."""
+    zf = zipfile.ZipFile(wheel)
+    meta = zf.read(next(n for n in zf.namelist() if n.endswith(".dist-info/METADATA"))).decode()
+    reqs = [line.split(":", 1)[1].strip() for line in meta.splitlines() if line.startswith("Requires-Dist:")]
+    base = [r for r in reqs if "extra ==" not in r]
+    names = {r.split(";")[0].split("[")[0].split("<")[0].split(">")[0].split("=")[0].split("!")[0].strip().lower()
+             for r in base}
+    assert {"numpy", "scipy", "gymnasium", "stable-baselines3", "torch", "filelock"} <= names
+    assert not names & {"optuna", "rliable", "arch", "pandas", "psycopg", "rl-zoo3"}, sorted(names)
+    assert any("optuna" in r and 'extra == "tune"' in r for r in reqs)
+    assert "Classifier: Typing :: Typed" in meta
 
 
 @pytest.mark.slow

@@ -33,7 +33,7 @@ import numpy as np
 
 from agents.learning.policies import PolicyController
 from agents.learning.recipes import ALGOS
-from agents.learning.sb3 import algo_class
+from agents.learning.recipes import algo_class
 from agents.runs.errors import AgentError
 from agents.runs.files import (
     RunFileError,

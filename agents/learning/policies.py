@@ -29,8 +29,8 @@ from agents.learning.es import LinearPolicyController, load_linear_policy
 from agents.learning.recipes import ALGOS, algo_class, split_hyperparams
 from agents.learning.sb3 import _spaces_env, build_model, check_archive_data, restore_weights
 from agents.runs import paths as policy_paths
-from agents.runs.errors import AgentError  # noqa: F401 (re-exported: agents.sb3.AgentError)
-from agents.runs.files import (  # noqa: F401 (config.json's "spaces")
+from agents.runs.errors import AgentError
+from agents.runs.files import (
     MANIFEST,
     RunFileError,
     check_archive,
@@ -38,12 +38,9 @@ from agents.runs.files import (  # noqa: F401 (config.json's "spaces")
     read_vecnormalize,
     refuse_pickle,
     spaces_from_record,
-    spaces_record,
     verify_manifest,
 )
-from agents.runs.paths import (  # noqa: F401
-    PRETRAINED_DIR,
-    _find_vecnormalize,
+from agents.runs.paths import (
     linear_policy_file,
     read_policy_config,
     resolve_policy_path,

@@ -17,9 +17,8 @@ from agents.learning.recipes import (
     make_callbacks,
     split_hyperparams,
 )
-from agents.runs.errors import AgentError  # noqa: F401 (re-exported: agents.runs.errors.AgentError)
-from agents.runs.files import load_weights, spaces_from_record, spaces_record  # noqa: F401 (config.json's "spaces")
-from agents.runs.paths import PRETRAINED_DIR, _find_vecnormalize, read_policy_config, resolve_policy_path  # noqa: F401
+from agents.runs.errors import AgentError
+from agents.runs.files import load_weights
 from torsioride_env.sb3 import make_vec_env
 
 

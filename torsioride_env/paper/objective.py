@@ -200,13 +200,13 @@ def _mode_checks(res: dict) -> list[Check]:
             out.append(Check(f"B4 bounce {load} {s}", mz.dominant == "z" and abs(mz.f_hz - f0) <= tol, h,
                              f"{mz.f_hz:.2f} Hz ({mz.dominant}, z {mz.energy['z']:.2f})"))
         for g, share in (("roll", B["roll_share"]), ("pitch", B["pitch_share"])):
-            best, bestm = 10.0, None
+            best = 10.0
             for m in r.modes:
                 if m.f_hz > 3.0:
                     continue
                 c = max(0.0, lo * 1.02 - m.f_hz, m.f_hz - hi * 0.98) / 0.1 + max(0.0, share * 1.1 - m.energy[g]) / share
                 if c < best:
-                    best, bestm = c, m
+                    best = c
             wm = window_mode(r.modes, g, lo, hi)
             ok = wm is not None and wm.energy[g] >= share
             det = f"{wm.f_hz:.2f} Hz, {g} {wm.energy[g]:.2f}" if wm else "no mode in window"
