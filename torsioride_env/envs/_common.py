@@ -136,7 +136,8 @@ def travel_info(st, rms, n: int) -> dict:
 
 #: named columns of the metrics of RideCore.post (the compiled kernel's ``met``, _damper.c ``post``)
 MET_COLUMNS = ("reward_comfort",) + tuple(f"rms_w_{a}" for a in SEAT_OUTPUTS) \
-    + tuple(f"rms_u_{a}" for a in SEAT_OUTPUTS) + ("a_v", "A8", "travel_rms", "mean_damper_power", "travel_sq")
+    + tuple(f"rms_u_{a}" for a in SEAT_OUTPUTS) + ("a_v", "A8", "travel_rms", "mean_damper_power", "travel_sq",
+                                                    "travel_peak", "stop_hits")
 MET = {k: i for i, k in enumerate(MET_COLUMNS)}
 
 
@@ -145,6 +146,9 @@ def post_info(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray, n:
     the optional reward terms are zero), the layout of :func:`info_arrays`."""
     z = np.zeros(n)
     w0, u0 = MET["rms_w_x"], MET["rms_u_x"]
+    i0, nl, s0 = core.i_rotc[0], core.nl, core.i_iso0
+    h = st.stop_hits[:n]
+    iso = out[:n, s0:s0 + 10].copy()  # (out is a work array: the info keeps copies)
     return {"reward_comfort": met[:n, MET["reward_comfort"]], "reward_rot": z, "reward_travel": z.copy(),
             "reward_rate": z.copy(),
             "rms_weighted": {a: met[:n, w0 + i] for i, a in enumerate(SEAT_OUTPUTS)},
@@ -152,10 +156,12 @@ def post_info(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray, n:
             "a_v": met[:n, MET["a_v"]], "A8": met[:n, MET["A8"]], "damper_power": si["power"][:n],
             "mean_damper_power": met[:n, MET["mean_damper_power"]], "travel_rms": met[:n, MET["travel_rms"]],
             "lift_off": si["lift"][:n].copy(), "episode_time": st.ep[:n] * core.cfg.control_period,
-            "bar_rot": out[:n, core.i_rotc], "ct_applied": st.c_app[:n].copy(), "seat_acc": out[:n, core.i_acc],
-            "travel": travel_info(st, met[:n, MET["travel_rms"]], n), "stop_hits_link": core.stop_hits_link(st, n),
-            "seat_weighted": out[:n, core.i_iso0:core.i_iso0 + 5],
-            "seat_unweighted": out[:n, core.i_iso0 + 5:core.i_iso0 + 10]}
+            "bar_rot": out[:n, i0:i0 + nl].copy(), "ct_applied": st.c_app[:n].copy(),
+            "seat_acc": out[:n].take(core.i_acc_idx, axis=1),
+            "travel": {"rms_rad": met[:n, MET["travel_rms"]].copy(), "peak_rad": met[:n, MET["travel_peak"]],
+                       "stop_hits": met[:n, MET["stop_hits"]].astype(np.int64)},
+            "stop_hits_link": (h[:, 0::2] + h[:, 1::2]).astype(np.int64),  # (bars link-major: stops.stop_hits_link)
+            "seat_weighted": iso[:, :5], "seat_unweighted": iso[:, 5:]}
 
 
 def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray) -> dict:
@@ -164,15 +170,19 @@ def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray
     m = met[0].tolist()
     w0, u0 = MET["rms_w_x"], MET["rms_u_x"]
     o = out[0]
+    i0, nl, s0 = core.i_rotc[0], core.nl, core.i_iso0
+    h = st.stop_hits[0].tolist()
+    iso = o[s0:s0 + 10].copy()
+    tr = m[MET["travel_rms"]]
     return {"reward_comfort": m[MET["reward_comfort"]], "reward_rot": 0.0, "reward_travel": 0.0, "reward_rate": 0.0,
             "rms_weighted": dict(zip(SEAT_OUTPUTS, m[w0:w0 + 5])), "rms_unweighted": dict(zip(SEAT_OUTPUTS, m[u0:u0 + 5])),
             "a_v": m[MET["a_v"]], "A8": m[MET["A8"]], "damper_power": float(si["power"][0]),
-            "mean_damper_power": m[MET["mean_damper_power"]], "travel_rms": m[MET["travel_rms"]],
+            "mean_damper_power": m[MET["mean_damper_power"]], "travel_rms": tr,
             "lift_off": bool(si["lift"][0]), "episode_time": int(st.ep[0]) * core.cfg.control_period,
-            "bar_rot": o[core.i_rotc], "ct_applied": st.c_app[0].copy(), "seat_acc": o[core.i_acc],
-            "travel": {"rms_rad": m[MET["travel_rms"]], "peak_rad": float(st.trav_peak[0]),
-                       "stop_hits": int(st.stop_hits[0].sum())}, "stop_hits_link": core.stop_hits_link(st, 1)[0],
-            "seat_weighted": o[core.i_iso0:core.i_iso0 + 5], "seat_unweighted": o[core.i_iso0 + 5:core.i_iso0 + 10]}
+            "bar_rot": o[i0:i0 + nl].copy(), "ct_applied": st.c_app[0].copy(), "seat_acc": o.take(core.i_acc_idx),
+            "travel": {"rms_rad": tr, "peak_rad": m[MET["travel_peak"]], "stop_hits": int(m[MET["stop_hits"]])},
+            "stop_hits_link": np.array([h[2 * i] + h[2 * i + 1] for i in range(nl)], dtype=np.int64),
+            "seat_weighted": iso[:5], "seat_unweighted": iso[5:]}
 
 
 def info_row(info: dict, i: int) -> dict:

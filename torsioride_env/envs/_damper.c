@@ -38,7 +38,7 @@
    internal step) in this control step and on_ib is 0;  on_ib = 1.0 where engaged, else 0.0.
    HS (sum_j j nb, nb), LS (sum_j 4 j, nb) stacked like Ht and Fl; on, hits (R, nb) updated.
 
-   gemm_acc, post, act: see below.
+   gemm_acc, post, act, sense: see below.
 */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -146,20 +146,25 @@ static inline __attribute__((always_inline)) int block(const int nb, const int g
                 for (int p = 0; p < ml; p++)
                     for (int r = 0; r < RB; r++)
                         acc[r] += fl[r][p] * LS[p * nb + q];
-                for (int r = 0; r < RB; r++) { /* tau_stop = k (S - clip(S, -c, c)) */
+                for (int r = 0; r < RB; r++) { /* tau_stop = k (S - clip(S, -c, c)), branch-free */
                     const double v = acc[r], c = clr[q];
-                    const double e = v > c ? v - c : (v < -c ? v + c : 0.0);
+                    const double lo = v < -c ? -c : v;
+                    const double e = v - (lo > c ? c : lo);
                     ts[q][r] = e * kst[q];
-                    if (e != 0.0)
-                        eng[q][r] = 1.0, any = 1;
+                    const double on = e != 0.0 ? 1.0 : 0.0;
+                    eng[q][r] = eng[q][r] > on ? eng[q][r] : on;
+                    any |= e != 0.0;
                 }
             }
             HS += (Py_ssize_t)mt * nb;
             LS += (Py_ssize_t)ml * nb;
-            for (int q = 0; q < nb && any; q++) /* the damper solve sees them: r += G tau_stop = -Gneg tau_stop */
-                for (int p = 0; p < nb; p++)
-                    for (int r = 0; r < RB; r++)
-                        s[q][r] -= Gneg[q * nb + p] * ts[p][r];
+            /* the damper solve sees them: r += G tau_stop = -Gneg tau_stop (skipped, one test per
+               row block, while no stop is engaged: adding zeros would change nothing) */
+            if (any)
+                for (int q = 0; q < nb; q++)
+                    for (int p = 0; p < nb; p++)
+                        for (int r = 0; r < RB; r++)
+                            s[q][r] -= Gneg[q * nb + p] * ts[p][r];
         } /* --- */
         for (int k = 0; k < nb - 1; k++) /* forward: L y = r */
             for (int p = k + 1; p < nb; p++)
@@ -422,21 +427,30 @@ done:
               a_v = sqrt((1.4 rms0)^2 + (1.4 rms1)^2 + rms2^2), A8 = a_v a8f, sqrt(acc_t / n), acc_p / n]
        obs = [clip(float32(out[:nm] inv_scale), +-oclip), clip(float32((c_app - ct_min) unit_slope - 1), +-1)]
    K = POST_LAYOUT (below): [inv_scale (nm), ct_min (nl), unit_slope (nl), wc0, wc1, wc2, inv_nl, a8f, oclip].
-   obs float32 (R, nm + nl); met float64 (R, 16); ep int64 (R,); the rest float64. */
+   obs float32 (R, nm + nl); met float64 (R, 16); ep int64 (R,); the rest float64.
+   Optional trailing arguments peak (R,), hits (R, nb), float64, for a met of 18 columns: the episode
+   peak travel peak = max(peak, max_l |out[i_rot + l]|) (updated in place) in met[16] and the
+   end-stop hits of the row, sum_b hits_b, in met[17]. */
 static PyObject *post(PyObject *self, PyObject *args)
 {
-    PyObject *oo, *oobs, *omet, *oc, *op, *oep, *oaw, *oat, *oap, *oK;
+    PyObject *oo, *oobs, *omet, *oc, *op, *oep, *oaw, *oat, *oap, *oK, *opk = NULL, *oh = NULL;
     int nm, nl, i_iso, i_rot;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOOOiiii", &oo, &oobs, &omet, &oc, &op, &oep, &oaw, &oat, &oap, &oK, &nm,
-                          &nl, &i_iso, &i_rot))
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOiiii|OO", &oo, &oobs, &omet, &oc, &op, &oep, &oaw, &oat, &oap, &oK, &nm,
+                          &nl, &i_iso, &i_rot, &opk, &oh))
         return NULL;
-    mat out = {0}, met = {0}, c = {0}, pw = {0}, aw = {0}, at = {0}, ap = {0}, K = {0};
+    mat out = {0}, met = {0}, c = {0}, pw = {0}, aw = {0}, at = {0}, ap = {0}, K = {0}, pk = {0}, hb = {0};
+    const int extra = opk != NULL;
     Py_buffer ob = {0}, eb = {0};
     PyObject *res = NULL;
     if (!get_mat(oo, &out, 0, "out") || !get_mat(omet, &met, 1, "met") || !get_mat(oc, &c, 0, "c_app")
         || !get_mat(op, &pw, 0, "power") || !get_mat(oaw, &aw, 1, "acc_w") || !get_mat(oat, &at, 1, "acc_t")
         || !get_mat(oap, &ap, 1, "acc_p") || !get_mat(oK, &K, 0, "K") || !get_idx(oep, &eb, "ep"))
         goto done;
+    if (extra && (oh == NULL || !get_mat(opk, &pk, 1, "peak") || !get_mat(oh, &hb, 0, "hits"))) {
+        if (!PyErr_Occurred())
+            PyErr_SetString(PyExc_TypeError, "_damper.post: peak and hits go together");
+        goto done;
+    }
     if (PyObject_GetBuffer(oobs, &ob, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
         goto done;
     const Py_ssize_t R = out.rows;
@@ -445,7 +459,9 @@ static PyObject *post(PyObject *self, PyObject *args)
         f++;
     int ok = strcmp(f, "f") == 0 && ob.itemsize == 4 && ob.ndim == 2 && ob.shape[0] == R
              && ob.shape[1] == nm + nl && nm >= 0 && nl >= 1 && i_iso >= 0 && i_iso + 10 <= out.cols
-             && i_rot >= 0 && i_rot + nl <= out.cols && nm <= out.cols && met.rows == R && met.cols == 16
+             && i_rot >= 0 && i_rot + nl <= out.cols && nm <= out.cols && met.rows == R
+             && met.cols == (extra ? 18 : 16)
+             && (!extra || (pk.b.ndim == 1 && pk.cols == R && hb.rows == R && hb.cols >= 1))
              && c.rows == R && c.cols == nl && pw.b.ndim == 1 && pw.cols == R && aw.rows == R && aw.cols == 10
              && at.b.ndim == 1 && at.cols == R && ap.b.ndim == 1 && ap.cols == R && K.b.ndim == 1
              && K.cols == nm + 2 * nl + 6 && eb.shape[0] == R;
@@ -490,6 +506,21 @@ static PyObject *post(PyObject *self, PyObject *args)
         m[13] = sqrt(*att / n);
         m[14] = *app / n;
         m[15] = t2;
+        if (extra) {
+            double *pp = (double *)pk.p + i * (pk.b.strides[0] / 8);
+            double p = *pp;
+            for (int l = 0; l < nl; l++) { /* (NaN propagates, as numpy's maximum) */
+                const double v = fabs(o[i_rot + l]);
+                p = (v > p || v != v) ? v : p;
+            }
+            *pp = p;
+            m[16] = p;
+            const double *h = hb.p + i * hb.ld;
+            double hs = 0.0;
+            for (Py_ssize_t b = 0; b < hb.cols; b++)
+                hs += h[b];
+            m[17] = hs;
+        }
         for (int q = 0; q < nm; q++) {
             float v = (float)(o[q] * inv_scale[q]);
             ob_[q] = v > oclip ? oclip : (v < -oclip ? -oclip : v);
@@ -504,7 +535,7 @@ static PyObject *post(PyObject *self, PyObject *args)
     res = PyLong_FromSsize_t(bad);
 done:
     release(&out); release(&met); release(&c); release(&pw); release(&aw); release(&at); release(&ap);
-    release(&K);
+    release(&K); release(&pk); release(&hb);
     if (ob.obj) PyBuffer_Release(&ob);
     if (eb.obj) PyBuffer_Release(&eb);
     return res;
@@ -579,6 +610,103 @@ done:
     return res;
 }
 
+/* a C-contiguous array of the given item format ("f" float32, "q" int64) and number of dimensions */
+static int get_arr(PyObject *o, Py_buffer *b, int writable, const char *fmt, int ndim, const char *name)
+{
+    if (PyObject_GetBuffer(o, b, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) < 0)
+        return 0;
+    const char *f = b->format ? b->format : "B";
+    if (*f == '<' || *f == '=' || *f == '@')
+        f++;
+    const int isq = strcmp(fmt, "q") == 0 && (strcmp(f, "q") == 0 || strcmp(f, "l") == 0) && b->itemsize == 8;
+    const int isf = strcmp(fmt, "f") == 0 && strcmp(f, "f") == 0 && b->itemsize == 4;
+    if (!(isq || isf) || b->ndim != ndim) {
+        PyErr_Format(PyExc_TypeError, "_damper: %s must be a C-contiguous %s array of %d dimensions", name,
+                     isq || strcmp(fmt, "q") == 0 ? "int64" : "float32", ndim);
+        PyBuffer_Release(b);
+        b->obj = NULL;
+        return 0;
+    }
+    return 1;
+}
+
+/* sense(obs, nm, line, head, delay, bias, buf, pos, noise, clip): the sensors track's corruption of
+   the clean scaled measurements obs[i, :nm] of every row i (envs/sensing.py, SensorLine; the same
+   float32 operations, in the same order, as its numpy path):
+       delay > 0:  v = line[i, head_i];  line[i, head_i] = obs[i, :nm];  head_i = (head_i + 1) % delay
+       else:       v = obs[i, :nm]
+       v = v + bias[i];   with noise (not None): v = v + buf[i, pos_i] * noise;  pos_i += 1
+       obs[i, :nm] = clip(v, -clip, clip)
+   obs float32 (R, n_obs) with rows of n_obs >= nm entries; line float32 (R, D, nm), D >= delay;
+   head int64 (R,); bias float32 (R, nm); buf float32 (R, B, nm); pos int64 (R,) with pos_i < B
+   (refilled by the caller, ValueError otherwise, before anything is written); noise float32 (nm,). */
+static PyObject *sense(PyObject *self, PyObject *args)
+{
+    PyObject *oo, *ol, *oh, *ob, *obf, *op, *on;
+    int nm, delay;
+    double clip;
+    if (!PyArg_ParseTuple(args, "OiOOiOOOOd", &oo, &nm, &ol, &oh, &delay, &ob, &obf, &op, &on, &clip))
+        return NULL;
+    Py_buffer o = {0}, l = {0}, h = {0}, b = {0}, bf = {0}, p = {0}, n = {0};
+    PyObject *res = NULL;
+    const int noise = on != Py_None;
+    if (!get_arr(oo, &o, 1, "f", 2, "obs") || !get_arr(ol, &l, 1, "f", 3, "line") || !get_arr(oh, &h, 1, "q", 1, "head")
+        || !get_arr(ob, &b, 0, "f", 2, "bias") || !get_arr(obf, &bf, 0, "f", 3, "buf")
+        || !get_arr(op, &p, 1, "q", 1, "pos") || (noise && !get_arr(on, &n, 0, "f", 1, "noise")))
+        goto done;
+    const Py_ssize_t R = o.shape[0], no = o.shape[1], D = l.shape[1], B = bf.shape[1];
+    int ok = nm >= 0 && nm <= no && delay >= 0 && D >= (delay > 0 ? delay : 0) && l.shape[0] >= R
+             && l.shape[2] == nm && h.shape[0] >= R && b.shape[0] >= R && b.shape[1] == nm && bf.shape[0] >= R
+             && bf.shape[2] == nm && p.shape[0] >= R && (!noise || n.shape[0] == nm);
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "_damper.sense: inconsistent shapes");
+        goto done;
+    }
+    long long *hd = (long long *)h.buf, *ps = (long long *)p.buf;
+    for (Py_ssize_t i = 0; i < R; i++)
+        if ((delay && (hd[i] < 0 || hd[i] >= delay)) || (noise && (ps[i] < 0 || ps[i] >= B))) {
+            PyErr_SetString(PyExc_ValueError, "_damper.sense: a delay head or a noise position out of range "
+                            "(refill the noise blocks first)");
+            goto done;
+        }
+    const float c = (float)clip;
+    const float *bias = (const float *)b.buf, *buf = (const float *)bf.buf, *nz = noise ? (const float *)n.buf : NULL;
+    float *obs = (float *)o.buf, *line = (float *)l.buf;
+    for (Py_ssize_t i = 0; i < R; i++) {
+        float *x = obs + i * no, *li = line + (i * D + (delay ? hd[i] : 0)) * nm;
+        const float *bi = bias + i * nm, *ni = noise ? buf + (i * B + ps[i]) * nm : NULL;
+        for (int q = 0; q < nm; q++) {
+            float v = x[q];
+            if (delay) {
+                const float w = li[q];
+                li[q] = v;
+                v = w;
+            }
+            v = v + bi[q];
+            if (noise) {
+                const float e = ni[q] * nz[q];
+                v = v + e;
+            }
+            x[q] = v < -c ? -c : (v > c ? c : v);
+        }
+        if (delay)
+            hd[i] = (hd[i] + 1) % delay;
+        if (noise)
+            ps[i] += 1;
+    }
+    Py_INCREF(Py_None);
+    res = Py_None;
+done:
+    if (o.obj) PyBuffer_Release(&o);
+    if (l.obj) PyBuffer_Release(&l);
+    if (h.obj) PyBuffer_Release(&h);
+    if (b.obj) PyBuffer_Release(&b);
+    if (bf.obj) PyBuffer_Release(&bf);
+    if (p.obj) PyBuffer_Release(&p);
+    if (n.obj) PyBuffer_Release(&n);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"solve", solve, METH_VARARGS,
      "solve(Y, r0, f0, Ht, Hl, Ft, Fl, CL, Gneg, dC, cbars, taus, fls, power, lift, g) -> number of rows with "
@@ -593,6 +721,9 @@ static PyMethodDef methods[] = {
     {"act", act, METH_VARARGS,
      "act(action, c_app, K, a, c_end, c_bars, dC, nl): action map and actuator lag of every row (see the C "
      "source)."},
+    {"sense", sense, METH_VARARGS,
+     "sense(obs, nm, line, head, delay, bias, buf, pos, noise, clip): delay, bias, noise and clip of the "
+     "sensors track on the measured entries of every row, in place (see the C source)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_damper",
@@ -613,6 +744,7 @@ PyMODINIT_FUNC PyInit__damper(void)
         return NULL;
     if (PyModule_AddStringConstant(m, "ACT_LAYOUT", ACT_LAYOUT) < 0
         || PyModule_AddIntConstant(m, "END_STOPS", 1) < 0 /* solve takes the end-stop arguments */
+        || PyModule_AddIntConstant(m, "POST_EXTRA", 1) < 0 /* post takes peak and hits */
         || PyModule_AddStringConstant(m, "POST_LAYOUT", POST_LAYOUT) < 0) {
         Py_DECREF(m);
         return NULL;

@@ -54,8 +54,8 @@ from ._kernel import pack_consts, resolve_kernel
 try:  # the optional compiled damper kernel (setup.py; C source: _damper.c)
     from . import _damper
 
-    if not all(hasattr(_damper, f) for f in ("solve", "post", "act", "gemm_acc", "ACT_LAYOUT", "POST_LAYOUT",
-                                             "END_STOPS")):
+    if not all(hasattr(_damper, f) for f in ("solve", "post", "act", "gemm_acc", "sense", "ACT_LAYOUT",
+                                             "POST_LAYOUT", "END_STOPS", "POST_EXTRA")):
         _damper = None  # pragma: no cover - a stale build of an older source: rebuild (pip install -e .)
 except ImportError:  # pragma: no cover - installed without a C compiler
     _damper = None
@@ -328,8 +328,9 @@ class RideCore(FusedSteps, RideTask, EndStops):
         return out[:len(rows)]
 
     # ------------------------------------------------------------------ step
-    def advance(self, st: BatchState, action: np.ndarray, check: bool = True):
+    def advance(self, st: BatchState, action: np.ndarray, check: bool = True, peak: bool = True):
         """One control step of every row of ``st``; returns (outputs (R, n_out), step arrays).
+        ``peak=False`` leaves the episode's peak travel to :meth:`post`, which updates it.
 
         Written for few numpy calls (a single environment steps two rows, so the cost of a call,
         not its arithmetic, sets its speed); every row goes through the same operations, so a
@@ -383,8 +384,9 @@ class RideCore(FusedSteps, RideTask, EndStops):
             else:
                 Z[:, :nu] = st.U[st.k % K, st.wrow]
         x, out, power, lift = self._physics(Z, dC, c_bars, wk, nxt, st)
-        i0 = self.i_rotc[0]  # (the episode's peak travel: a run of columns, see task._build_observation)
-        np.maximum(st.trav_peak, np.abs(out[:, i0:i0 + self.nl]).max(axis=1), out=st.trav_peak)
+        if peak:  # (the episode's peak travel: a run of columns, see task._build_observation)
+            i0 = self.i_rotc[0]
+            np.maximum(st.trav_peak, np.abs(out[:, i0:i0 + self.nl]).max(axis=1), out=st.trav_peak)
         xn = xv[nxt]
         if x is not xn:  # (the step-by-step path, or the numpy path's lift-off redo, made a new array)
             np.copyto(xn, x)
@@ -578,16 +580,19 @@ class RideCore(FusedSteps, RideTask, EndStops):
         return out
 
     def post(self, out, st: BatchState, si: dict):
-        """Observation (R, n_obs) and metrics (R, 16) of every row after :meth:`advance` (with the
+        """Observation (R, n_obs) and metrics (R, 18) of every row after :meth:`advance` (with the
         default reward weights only; the compiled kernel, see ``post`` in _damper.c): updates the
-        episode sums as :meth:`reward_and_metrics` does.  ``met`` columns: comfort reward, rms
+        episode sums as :meth:`reward_and_metrics` does and the episode's peak travel as
+        :meth:`advance` does.  ``met`` columns (``_common.MET_COLUMNS``): comfort reward, rms
         (weighted x y z roll pitch, unweighted x y z roll pitch), a_v, A8, travel rms, mean damper
-        power, this step's mean-square travel.  Raises on a non-finite output."""
+        power, this step's mean-square travel, the episode's peak travel (rad) and end-stop hits
+        (all bars).  Raises on a non-finite output."""
         R = out.shape[0]
         obs = np.empty((R, self.n_obs), dtype=np.float32)
-        met = np.empty((R, 16))
+        met = np.empty((R, 18))
         if _damper.post(out, obs, met, st.c_app, si["power"], st.ep, st.acc_w, st.acc_travel, st.acc_power,
-                        self.post_K, self.n_meas, self.nl, self.i_iso0, self.i_rotc[0]):
+                        self.post_K, self.n_meas, self.nl, self.i_iso0, self.i_rotc[0], st.trav_peak,
+                        st.stop_hits):
             self._non_finite(out, st)
         return obs, met
 

@@ -50,6 +50,14 @@ from __future__ import annotations
 
 import numpy as np
 
+try:  # the optional compiled kernel (envs/_damper.c): its ``sense`` corrupts a whole batch in one call
+    from . import _damper
+
+    if not hasattr(_damper, "sense"):
+        _damper = None  # pragma: no cover - a stale build of an older source
+except ImportError:  # pragma: no cover - installed without a C compiler
+    _damper = None
+
 #: (noise rms, bias rms) per sensor group, SI (see the module docstring)
 SENSOR_SPECS = {
     "acc": (0.02, 0.05),
@@ -81,9 +89,17 @@ class SensorLine:
     scaled measurements, the episode's bias and a block of noise (all scaled like the observation).
 
     ``nm`` measured entries (the first ``nm`` columns of the observation); ``scale`` their SI
-    scales; ``noise_rms``, ``bias_rms`` in SI; ``delay`` control steps."""
+    scales; ``noise_rms``, ``bias_rms`` in SI; ``delay`` control steps; ``kernel``: corrupt with
+    the compiled kernel's ``sense`` (the same float32 operations as the numpy path).
 
-    def __init__(self, rows: int, scale, noise_rms, bias_rms, delay: int, clip: float):
+    Stream semantics (what keeps a seed's observations fixed): at a reset the vehicle's Generator
+    gives the bias (``nm`` normals, after the terrain), then at the reset observation and every
+    NOISE_BLOCK control steps after it one block of ``(NOISE_BLOCK, nm)`` standard normals, drawn
+    when the previous block is used up and consumed one row per control step; a block left at the
+    episode end is dropped.  The delay line is a ring of ``delay`` slots per vehicle (no copy of
+    the line per step); the noise blocks and the ring are allocated once, at construction."""
+
+    def __init__(self, rows: int, scale, noise_rms, bias_rms, delay: int, clip: float, kernel: bool = False):
         inv = 1.0 / np.asarray(scale, float)
         self.nm = len(inv)
         self.noise = (np.asarray(noise_rms, float) * inv).astype(np.float32)
@@ -91,12 +107,17 @@ class SensorLine:
         self.delay = int(delay)
         self.clip = np.float32(clip)
         self.active = bool(self.delay or self.noise.any() or self.bias_sd.any())
+        self.has_noise = bool(self.noise.any())
         self.line = np.zeros((rows, max(self.delay, 1), self.nm), np.float32)  # ring of past values
         self.head = np.zeros(rows, np.int64)
         self.bias = np.zeros((rows, self.nm), np.float32)
         self.buf = np.zeros((rows, NOISE_BLOCK, self.nm), np.float32)
         self.pos = np.full(rows, NOISE_BLOCK, np.int64)
         self.rngs = [None] * rows
+        self.rows = rows
+        self._all = np.arange(rows)
+        self._kernel = bool(kernel) and _damper is not None
+        self._left = 0  # control steps every row can take before a noise block is used up
 
     def reset(self, rows, rngs, obs: np.ndarray) -> None:
         """New episodes of ``rows`` (their Generators ``rngs``) whose clean observation is ``obs``
@@ -110,12 +131,52 @@ class SensorLine:
             self.line[r] = obs[j, :self.nm]
             self.head[r] = 0
             self.pos[r] = NOISE_BLOCK
+        self._left = 0
         self._corrupt(np.asarray(rows), obs)
 
     def step(self, rows, obs: np.ndarray) -> None:
-        """One control step of ``rows`` with clean observation ``obs`` (corrupted in place)."""
-        if self.active:
+        """One control step of ``rows`` (None: every row, ``obs`` row i is vehicle i) with clean
+        observation ``obs`` (corrupted in place)."""
+        if not self.active:
+            return
+        if rows is None or len(rows) == self.rows:  # (rows given in full are 0 .. rows - 1)
+            self._step_all(obs)
+        else:
+            self._left = 0
             self._corrupt(np.asarray(rows), obs)
+
+    def _refill(self, rows) -> None:
+        """A new noise block for every row of ``rows`` whose block is used up."""
+        for r in rows[self.pos[rows] >= NOISE_BLOCK].tolist():
+            self.buf[r] = self.rngs[r].standard_normal((NOISE_BLOCK, self.nm))
+            self.pos[r] = 0
+
+    def _step_all(self, obs: np.ndarray) -> None:
+        if self.has_noise and self._left <= 0:  # some row may have used up its block: refill, recount
+            self._refill(self._all)
+            self._left = NOISE_BLOCK - int(self.pos.max())
+        self._left -= 1
+        if self._kernel:
+            _damper.sense(obs, self.nm, self.line, self.head, self.delay, self.bias, self.buf, self.pos,
+                    self.noise if self.has_noise else None, float(self.clip))
+        elif self.rows == 1:  # one vehicle: basic indexing (the same float32 operations as _corrupt)
+            nm = self.nm
+            meas = obs[0, :nm]
+            if self.delay:
+                h = int(self.head[0])
+                slot = self.line[0, h]
+                clean = meas.copy()
+                meas[:] = slot
+                slot[:] = clean
+                self.head[0] = (h + 1) % self.delay
+            meas += self.bias[0]
+            if self.has_noise:
+                p = int(self.pos[0])
+                meas += self.buf[0, p] * self.noise
+                self.pos[0] = p + 1
+            np.clip(meas, -self.clip, self.clip, out=meas)
+        else:
+            self._corrupt(self._all, obs)
 
     def _corrupt(self, rows: np.ndarray, obs: np.ndarray) -> None:
         nm = self.nm
@@ -127,10 +188,8 @@ class SensorLine:
             self.head[rows] = (h + 1) % self.delay
         meas = obs[:, :nm]
         meas += self.bias[rows]
-        if self.noise.any():
-            for r in rows[self.pos[rows] >= NOISE_BLOCK].tolist():  # refill the noise blocks used up
-                self.buf[r] = self.rngs[r].standard_normal((NOISE_BLOCK, nm))
-                self.pos[r] = 0
+        if self.has_noise:
+            self._refill(rows)  # refill the noise blocks used up
             p = self.pos[rows]
             meas += self.buf[rows, p] * self.noise
             self.pos[rows] = p + 1
@@ -154,7 +213,8 @@ def sensor_line(core, rows: int) -> SensorLine:
     if cfg.obs_mode != "sensors":
         return SensorLine(rows, np.ones(nm), np.zeros(nm), np.zeros(nm), 0, OBS_CLIP)
     noise, bias = core_sensor_rms(core)
-    return SensorLine(rows, core.obs_scale[:nm], noise, bias, cfg.sensor_delay, OBS_CLIP)
+    return SensorLine(rows, core.obs_scale[:nm], noise, bias, cfg.sensor_delay, OBS_CLIP,
+                      kernel=core.kernel)
 
 
 

@@ -99,6 +99,7 @@ class RideTask:
         self.out_index = {nm: i for i, nm in enumerate(names)}
         oi = self.out_index
         self.i_acc = [oi[f"acc_{a}"] for a in SEAT_OUTPUTS]
+        self.i_acc_idx = np.array(self.i_acc, dtype=np.intp)
         self.i_wu = [oi[f"iso_w_{a}"] for a in SEAT_OUTPUTS] + [oi[f"iso_u_{a}"] for a in SEAT_OUTPUTS]
         self.i_rotc = [oi[f"rot_bar{b}"] for b in self.bars[::2]]  # chassis-side bar of each link
         self.i_ratec = [oi[f"rate_bar{b}"] for b in self.bars[::2]]
@@ -202,7 +203,7 @@ class RideTask:
             damper_power=np.zeros(R) if step_info is None else step_info["power"],
             lift_off=np.zeros(R, dtype=bool) if step_info is None else step_info["lift"],
             bar_rot=out[:, self.i_rotc], ct_applied=st.c_app.copy(), seat_acc=out[:, self.i_acc],
-            seat_iso=out[:, self.i_iso0:self.i_iso0 + 10],  # the ISO-weighted (5), band-limited (5) signals
+            seat_iso=out[:, self.i_iso0:self.i_iso0 + 10].copy(),  # the ISO-weighted (5), band-limited (5) signals
             episode_time=st.ep * self.cfg.control_period)
 
 

@@ -25,7 +25,7 @@ def check_spec_steps(spec, cfg: RideConfig, max_episode_steps=None):
 def check_action(a: np.ndarray) -> None:
     """Actions are finite numbers (values outside [-1, 1] are clipped; NaN is refused before any
     vehicle moves, so the environment stays usable)."""
-    s = a.sum()
+    s = np.add.reduce(a, axis=None)
     if s != s and np.isnan(a).any():  # (the sum is NaN if an entry is: one reduction in the usual case)
         bad = np.nonzero(np.isnan(a).reshape(a.shape[0], -1).any(axis=1))[0].tolist()
         raise ValueError(f"the action contains NaN (vehicle rows {bad}); actions must be numbers in [-1, 1]")
@@ -270,26 +270,28 @@ class TorsioRideEnv(RideFace, gym.Env):
         return obs[0], info_row(info_arrays(core, None, met), 0)
 
     def step(self, action):
-        if self._st is None:
+        st = self._st
+        if st is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        core, st, a = self.core, self._st, self._a2
+        core, a = self.core, self._a2
         a1 = np.asarray(action, dtype=np.float32).reshape(1, core.nl)
         check_action(a1)
         a[:] = a1  # the same batch path as the vector env, on the vehicle and its dummy row
-        post = core.post_ok
-        out, si = core.advance(st, a, check=not post)
-        if post:  # compiled observation, reward and metrics
+        if core.post_ok:  # compiled observation, reward, metrics and peak travel
+            out, si = core.advance(st, a, check=False, peak=False)
             obs, met = core.post(out, st, si)
             info = post_info_row(core, out, st, si, met)
             reward = info["reward_comfort"]
         else:
+            out, si = core.advance(st, a)
             reward, terms = core.reward_and_metrics(out, st, si)
             info = info_row(info_arrays(core, terms, core.metrics(out, st, si)), 0)
             obs = core.observe(out[:1], st.c_app[:1])
             reward = float(reward[0])
-        self._sensors.step([0], obs[:1])
+        obs = obs[:1]
+        self._sensors.step(None, obs)
         if self._preview is not None:
-            obs = np.hstack([obs[:1], self._preview.step([0], obs[:1])])
+            obs = np.hstack([obs, self._preview.step([0], obs)])
         self._last = out[0].copy()
         if self._renderer is not None:
             self._renderer.record(info["episode_time"], info["seat_acc"])

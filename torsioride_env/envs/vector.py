@@ -209,10 +209,14 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         observation, reward and metrics in one pass (the same arithmetic as the general path)."""
         core, st = self.core, self._st
         N = self.num_envs
-        out, si = core.advance(st, actions if N > 1 else np.vstack([actions, actions]), check=False)
+        out, si = core.advance(st, actions if N > 1 else np.vstack([actions, actions]), check=False, peak=False)
         obs, met = core.post(out, st, si)
         obs = obs[:N]
-        obs = self._sensed(obs, None, self._all_rows)
+        if self._preview is None:  # (every row steps: the sensors on the whole batch, in place)
+            self._sensors.step(None, obs)
+            self._obs_last = obs.copy()
+        else:
+            obs = self._sensed(obs, None, self._all_rows)
         info = post_info(core, out, st, si, met, N)
         self._si = None
         terminated = np.zeros(N, dtype=bool)
