@@ -171,7 +171,8 @@ def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray
     w0, u0 = MET["rms_w_x"], MET["rms_u_x"]
     o = out[0]
     i0, nl, s0 = core.i_rotc[0], core.nl, core.i_iso0
-    h = st.stop_hits[0].tolist()
+    hits = m[MET["stop_hits"]]
+    h = st.stop_hits[0].tolist() if hits else None
     iso = o[s0:s0 + 10].copy()
     tr = m[MET["travel_rms"]]
     return {"reward_comfort": m[MET["reward_comfort"]], "reward_rot": 0.0, "reward_travel": 0.0, "reward_rate": 0.0,
@@ -180,8 +181,9 @@ def post_info_row(core: RideCore, out: np.ndarray, st, si: dict, met: np.ndarray
             "mean_damper_power": m[MET["mean_damper_power"]], "travel_rms": tr,
             "lift_off": bool(si["lift"][0]), "episode_time": int(st.ep[0]) * core.cfg.control_period,
             "bar_rot": o[i0:i0 + nl].copy(), "ct_applied": st.c_app[0].copy(), "seat_acc": o.take(core.i_acc_idx),
-            "travel": {"rms_rad": tr, "peak_rad": m[MET["travel_peak"]], "stop_hits": int(m[MET["stop_hits"]])},
-            "stop_hits_link": np.array([h[2 * i] + h[2 * i + 1] for i in range(nl)], dtype=np.int64),
+            "travel": {"rms_rad": tr, "peak_rad": m[MET["travel_peak"]], "stop_hits": int(hits)},
+            "stop_hits_link": (np.array([h[2 * i] + h[2 * i + 1] for i in range(nl)], dtype=np.int64) if hits
+                               else np.zeros(nl, dtype=np.int64)),
             "seat_weighted": iso[:5], "seat_unweighted": iso[5:]}
 
 

@@ -357,7 +357,7 @@ class RideCore(FusedSteps, RideTask, EndStops):
                 c_phys = c_end = c_cmd
             c_bars.reshape(R, self.nl, 2)[:] = c_phys[:, :, None]  # (R, nb): both bars of a link
             np.subtract(c_bars, self.ct_min_bars, out=dC)  # commanded damping above the matrices' Ct_min
-        if (st.k >= st.kend).any():
+        if (st.k[0] >= st.kend[0]) if single else (st.k >= st.kend).any():  # (a dummy row mirrors row 0)
             self._refill(st)
         # two work arrays W0, W1 = [terrain samples | 1 | x_g (ns) | the step's other results]: a
         # step reads Z = [inputs | 1 | x] of one and writes its results into the other, whose x_g
@@ -464,10 +464,17 @@ class RideCore(FusedSteps, RideTask, EndStops):
             W = [np.zeros((R, zx + max(ncol, ns))) for _ in (0, 1)]
             for w in W:
                 w[:, zx - 1] = 1.0  # the constant input of the fused product (static tire loads)
-            wk = dict(Z=[w[:, :zx + ns] for w in W], Y=[w[:, zx:zx + ncol] for w in W],
+            o0 = ns + self.n_sub * nb + 4 * self.n_sub
+            Y = [w[:, zx:zx + ncol] for w in W]
+            wk = dict(Z=[w[:, :zx + ns] for w in W], Y=Y,
                       xv=[w[:, zx:zx + ns] for w in W], taus=np.zeros((R, self.n_sub * nb)), no_lift=no_lift,
                       power=np.zeros(R), c_bars=np.zeros((R, nb)), dC=np.zeros((R, nb)), lf=np.zeros(R),
-                      fls=np.zeros((R, 4 * self.n_sub)))
+                      fls=np.zeros((R, 4 * self.n_sub)), tC=np.zeros((R, ncol)),
+                      # views read by every step: the dense and the filter-state part of Z, the
+                      # filters' column runs of Y, the outputs
+                      Zd=[w[:, :fz.n_dense] for w in W], Zf=[w[:, fz.n_dense:zx + ns] for w in W],
+                      Yf=[[y[:, c0:c1] for c0, c1, _ in fz.filt] for y in Y],
+                      out=[y[:, o0:o0 + fz.n_out] for y in Y])
             if R >= GJ_MIN_ROWS and not self.kernel:
                 wk.update(M=np.zeros((nb, nb, R)), T=np.zeros((nb, nb, R)))
             wk["single"] = key == -1
@@ -511,11 +518,11 @@ class RideCore(FusedSteps, RideTask, EndStops):
         Y = wk["Y"][nxt]  # (into the other work array: see advance)
         # [x_g (ns) | r_j (n_sub nb) | F_j (4 n_sub) | out (n_out)]: the tau-free parts
         if self.kernel and _DGEMM is not None:  # a dense product over the inputs and the vehicle states,
-            nd = fz.n_dense  # the filters' column blocks
-            np.matmul(Z[:, :nd], fz.Ad, out=Y)
-            Zf = Z[:, nd:]
-            for c0, c1, Af in fz.filt:
-                _damper.gemm_acc(_DGEMM, Zf, Af, Y[:, c0:c1])
+            cur = 1 - nxt  # the filters' column blocks (views of the work arrays, made once: _work)
+            np.matmul(wk["Zd"][cur], fz.Ad, out=Y)
+            Zf = wk["Zf"][cur]
+            for (c0, c1, Af), Yf in zip(fz.filt, wk["Yf"][nxt]):
+                _damper.gemm_acc(_DGEMM, Zf, Af, Yf)
         else:
             np.matmul(Z, fz.A, out=Y)
         taus = wk["taus"]
@@ -554,12 +561,14 @@ class RideCore(FusedSteps, RideTask, EndStops):
         # the damper torques' share (C is zero on the r_j columns, already used)
         if R >= GJ_MIN_ROWS and self.kernel and _DGEMM is not None:  # into Y by BLAS dgemm (beta = 1), in place
             _damper.gemm_acc(_DGEMM, taus, fz.C, Y)
-        else:
-            Y += taus @ fz.C
+        else:  # (the product into a work array, then added: the same rounding as Y += taus @ C)
+            tC = wk["tC"]
+            np.matmul(taus, fz.C, out=tC)
+            Y += tC
         if Winv is not None:  # numpy: rows with lift-off are redone step by step (_physics)
             Fv = Y[:, f0:o0]  # total vertical tire forces at the start of each internal step
             lift = (Fv < 0.0).any(axis=1) if Fv.min() < 0.0 else None
-        return wk["xv"][nxt], Y[:, o0:o0 + fz.n_out], power, lift  # (x_g: the view advance expects)
+        return wk["xv"][nxt], wk["out"][nxt], power, lift  # (x_g: the view advance expects)
 
     def _non_finite(self, out, st):
         bad = [int(i) for i in np.nonzero(~np.isfinite(out).all(axis=1))[0]]

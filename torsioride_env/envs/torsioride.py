@@ -189,6 +189,7 @@ class TorsioRideEnv(RideFace, gym.Env):
         self.metadata = dict(self.metadata, render_fps=1.0 / self.config.control_period)
         self.core = get_core(self.config, kernel)
         self.action_space, self.observation_space = make_spaces(self.core)
+        self._n_steps = self.config.episode_steps  # the episode length, control steps (None: unbounded)
         self._st = None
         self._last = None  # outputs of the last step (vehicle_state)
         self._a2 = np.zeros((2, self.core.nl), dtype=np.float32)  # the action of the vehicle and its dummy row
@@ -295,7 +296,7 @@ class TorsioRideEnv(RideFace, gym.Env):
         self._last = out[0].copy()
         if self._renderer is not None:
             self._renderer.record(info["episode_time"], info["seat_acc"])
-        n = self.config.episode_steps
+        n = self._n_steps
         return obs[0], reward, False, n is not None and int(st.ep[0]) >= n, info
 
     def render(self):
