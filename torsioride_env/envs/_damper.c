@@ -482,7 +482,7 @@ static PyObject *post(PyObject *self, PyObject *args)
         float *ob_ = (float *)ob.buf + i * (nm + nl);
         int fin = 1;
         for (Py_ssize_t q = 0; q < out.cols; q++)
-            fin &= isfinite(o[q]) != 0;
+            fin &= o[q] - o[q] == 0.0; /* (false for inf and NaN; vectorises) */
         bad += !fin;
         double sq[10];
         for (int q = 0; q < 10; q++) {
@@ -610,7 +610,7 @@ done:
     return res;
 }
 
-/* a C-contiguous array of the given item format ("f" float32, "q" int64) and number of dimensions */
+/* a C-contiguous array of the given item format ("f" float32, "d" float64, "q" int64) and number of dimensions */
 static int get_arr(PyObject *o, Py_buffer *b, int writable, const char *fmt, int ndim, const char *name)
 {
     if (PyObject_GetBuffer(o, b, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) < 0)
@@ -620,9 +620,10 @@ static int get_arr(PyObject *o, Py_buffer *b, int writable, const char *fmt, int
         f++;
     const int isq = strcmp(fmt, "q") == 0 && (strcmp(f, "q") == 0 || strcmp(f, "l") == 0) && b->itemsize == 8;
     const int isf = strcmp(fmt, "f") == 0 && strcmp(f, "f") == 0 && b->itemsize == 4;
-    if (!(isq || isf) || b->ndim != ndim) {
+    const int isd = strcmp(fmt, "d") == 0 && strcmp(f, "d") == 0 && b->itemsize == 8;
+    if (!(isq || isf || isd) || b->ndim != ndim) {
         PyErr_Format(PyExc_TypeError, "_damper: %s must be a C-contiguous %s array of %d dimensions", name,
-                     isq || strcmp(fmt, "q") == 0 ? "int64" : "float32", ndim);
+                     strcmp(fmt, "q") == 0 ? "int64" : (strcmp(fmt, "d") == 0 ? "float64" : "float32"), ndim);
         PyBuffer_Release(b);
         b->obj = NULL;
         return 0;
@@ -635,10 +636,10 @@ static int get_arr(PyObject *o, Py_buffer *b, int writable, const char *fmt, int
    float32 operations, in the same order, as its numpy path):
        delay > 0:  v = line[i, head_i];  line[i, head_i] = obs[i, :nm];  head_i = (head_i + 1) % delay
        else:       v = obs[i, :nm]
-       v = v + bias[i];   with noise (not None): v = v + buf[i, pos_i] * noise;  pos_i += 1
+       v = v + bias[i];   with noise (not None): v = v + float32(buf[i, pos_i]) * noise;  pos_i += 1
        obs[i, :nm] = clip(v, -clip, clip)
    obs float32 (R, n_obs) with rows of n_obs >= nm entries; line float32 (R, D, nm), D >= delay;
-   head int64 (R,); bias float32 (R, nm); buf float32 (R, B, nm); pos int64 (R,) with pos_i < B
+   head int64 (R,); bias float32 (R, nm); buf float64 (R, B, nm); pos int64 (R,) with pos_i < B
    (refilled by the caller, ValueError otherwise, before anything is written); noise float32 (nm,). */
 static PyObject *sense(PyObject *self, PyObject *args)
 {
@@ -651,7 +652,7 @@ static PyObject *sense(PyObject *self, PyObject *args)
     PyObject *res = NULL;
     const int noise = on != Py_None;
     if (!get_arr(oo, &o, 1, "f", 2, "obs") || !get_arr(ol, &l, 1, "f", 3, "line") || !get_arr(oh, &h, 1, "q", 1, "head")
-        || !get_arr(ob, &b, 0, "f", 2, "bias") || !get_arr(obf, &bf, 0, "f", 3, "buf")
+        || !get_arr(ob, &b, 0, "f", 2, "bias") || !get_arr(obf, &bf, 0, "d", 3, "buf")
         || !get_arr(op, &p, 1, "q", 1, "pos") || (noise && !get_arr(on, &n, 0, "f", 1, "noise")))
         goto done;
     const Py_ssize_t R = o.shape[0], no = o.shape[1], D = l.shape[1], B = bf.shape[1];
@@ -670,11 +671,13 @@ static PyObject *sense(PyObject *self, PyObject *args)
             goto done;
         }
     const float c = (float)clip;
-    const float *bias = (const float *)b.buf, *buf = (const float *)bf.buf, *nz = noise ? (const float *)n.buf : NULL;
+    const float *bias = (const float *)b.buf, *nz = noise ? (const float *)n.buf : NULL;
+    const double *buf = (const double *)bf.buf;
     float *obs = (float *)o.buf, *line = (float *)l.buf;
     for (Py_ssize_t i = 0; i < R; i++) {
         float *x = obs + i * no, *li = line + (i * D + (delay ? hd[i] : 0)) * nm;
-        const float *bi = bias + i * nm, *ni = noise ? buf + (i * B + ps[i]) * nm : NULL;
+        const float *bi = bias + i * nm;
+        const double *ni = noise ? buf + (i * B + ps[i]) * nm : NULL;
         for (int q = 0; q < nm; q++) {
             float v = x[q];
             if (delay) {
@@ -684,7 +687,7 @@ static PyObject *sense(PyObject *self, PyObject *args)
             }
             v = v + bi[q];
             if (noise) {
-                const float e = ni[q] * nz[q];
+                const float e = (float)ni[q] * nz[q];
                 v = v + e;
             }
             x[q] = v < -c ? -c : (v > c ? c : v);
