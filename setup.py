@@ -10,8 +10,9 @@ from setuptools import Extension, setup
 import sys
 
 # no fused multiply-add contraction: the kernels repeat the Python-float arithmetic of a single
-# environment operation by operation (bit-identical results; FMA is baseline on e.g. aarch64)
-_flags = [] if sys.platform == "win32" else ["-ffp-contract=off"]
+# environment operation by operation (bit-identical results; FMA is baseline on e.g. aarch64);
+# no errno from sqrt (the correctly rounded instruction inline instead of a libm call: same values)
+_flags = [] if sys.platform == "win32" else ["-ffp-contract=off", "-fno-math-errno"]
 
 setup(ext_modules=[Extension("torsioride_env.envs._damper", ["torsioride_env/envs/_damper.c"],
                              extra_compile_args=_flags, optional=True)])

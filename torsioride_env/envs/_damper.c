@@ -243,7 +243,9 @@ static Py_ssize_t rows_kernel(const consts *K, const mat *Y, const mat *dC, cons
     for (Py_ssize_t i0 = 0; i0 < R; i0 += RB) {
         const double *y[RB], *d[RB], *c[RB];
         double *t[RB], *fl[RB], pw[RB], lf[RB], eng[NB_MAX][RB];
-        memset(eng, 0, sizeof eng);
+        for (int q = 0; q < nb; q++)
+            for (int r = 0; r < RB; r++)
+                eng[q][r] = 0.0;
         int n = 0;
         for (int r = 0; r < RB; r++) {
             const Py_ssize_t i = i0 + r < R ? i0 + r : R - 1; /* the last block repeats its last row, */
@@ -636,10 +638,10 @@ static int get_arr(PyObject *o, Py_buffer *b, int writable, const char *fmt, int
    float32 operations, in the same order, as its numpy path):
        delay > 0:  v = line[i, head_i];  line[i, head_i] = obs[i, :nm];  head_i = (head_i + 1) % delay
        else:       v = obs[i, :nm]
-       v = v + bias[i];   with noise (not None): v = v + float32(buf[i, pos_i]) * noise;  pos_i += 1
+       v = v + bias[i];   with noise (not None): v = v + float32(buf[pos_i, i]) * noise;  pos_i += 1
        obs[i, :nm] = clip(v, -clip, clip)
    obs float32 (R, n_obs) with rows of n_obs >= nm entries; line float32 (R, D, nm), D >= delay;
-   head int64 (R,); bias float32 (R, nm); buf float64 (R, B, nm); pos int64 (R,) with pos_i < B
+   head int64 (R,); bias float32 (R, nm); buf float64 (B, R, nm) (time-major); pos int64 (R,) with pos_i < B
    (refilled by the caller, ValueError otherwise, before anything is written); noise float32 (nm,). */
 static PyObject *sense(PyObject *self, PyObject *args)
 {
@@ -655,9 +657,9 @@ static PyObject *sense(PyObject *self, PyObject *args)
         || !get_arr(ob, &b, 0, "f", 2, "bias") || !get_arr(obf, &bf, 0, "d", 3, "buf")
         || !get_arr(op, &p, 1, "q", 1, "pos") || (noise && !get_arr(on, &n, 0, "f", 1, "noise")))
         goto done;
-    const Py_ssize_t R = o.shape[0], no = o.shape[1], D = l.shape[1], B = bf.shape[1];
+    const Py_ssize_t R = o.shape[0], no = o.shape[1], D = l.shape[1], B = bf.shape[0], RB_ = bf.shape[1];
     int ok = nm >= 0 && nm <= no && delay >= 0 && D >= (delay > 0 ? delay : 0) && l.shape[0] >= R
-             && l.shape[2] == nm && h.shape[0] >= R && b.shape[0] >= R && b.shape[1] == nm && bf.shape[0] >= R
+             && l.shape[2] == nm && h.shape[0] >= R && b.shape[0] >= R && b.shape[1] == nm && RB_ >= R
              && bf.shape[2] == nm && p.shape[0] >= R && (!noise || n.shape[0] == nm);
     if (!ok) {
         PyErr_SetString(PyExc_ValueError, "_damper.sense: inconsistent shapes");
@@ -677,7 +679,7 @@ static PyObject *sense(PyObject *self, PyObject *args)
     for (Py_ssize_t i = 0; i < R; i++) {
         float *x = obs + i * no, *li = line + (i * D + (delay ? hd[i] : 0)) * nm;
         const float *bi = bias + i * nm;
-        const double *ni = noise ? buf + (i * B + ps[i]) * nm : NULL;
+        const double *ni = noise ? buf + (ps[i] * RB_ + i) * nm : NULL;
         for (int q = 0; q < nm; q++) {
             float v = x[q];
             if (delay) {

@@ -111,7 +111,10 @@ class SensorLine:
         self.line = np.zeros((rows, max(self.delay, 1), self.nm), np.float32)  # ring of past values
         self.head = np.zeros(rows, np.int64)
         self.bias = np.zeros((rows, self.nm), np.float32)
-        self.buf = np.zeros((rows, NOISE_BLOCK, self.nm))  # the Generator's float64 normals, drawn in place
+        # the noise blocks, time-major (NOISE_BLOCK, rows, nm): a step of a batch whose rows are at the
+        # same position reads one contiguous slab; the Generator's float64 normals, cast at use
+        self.buf = np.zeros((NOISE_BLOCK, rows, self.nm))
+        self._draw = np.zeros((NOISE_BLOCK, self.nm))
         self.pos = np.full(rows, NOISE_BLOCK, np.int64)
         self.rngs = [None] * rows
         self.rows = rows
@@ -147,8 +150,10 @@ class SensorLine:
 
     def _refill(self, rows) -> None:
         """A new noise block for every row of ``rows`` whose block is used up."""
+        d = self._draw
         for r in rows[self.pos[rows] >= NOISE_BLOCK].tolist():
-            self.rngs[r].standard_normal(out=self.buf[r])
+            self.rngs[r].standard_normal(out=d)
+            self.buf[:, r] = d
             self.pos[r] = 0
 
     def _step_all(self, obs: np.ndarray) -> None:
@@ -172,7 +177,7 @@ class SensorLine:
             meas += self.bias[0]
             if self.has_noise:
                 p = int(self.pos[0])
-                meas += self.buf[0, p].astype(np.float32) * self.noise
+                meas += self.buf[p, 0].astype(np.float32) * self.noise
                 self.pos[0] = p + 1
             np.clip(meas, -self.clip, self.clip, out=meas)
         else:
@@ -191,7 +196,7 @@ class SensorLine:
         if self.has_noise:
             self._refill(rows)  # refill the noise blocks used up
             p = self.pos[rows]
-            meas += self.buf[rows, p].astype(np.float32) * self.noise
+            meas += self.buf[p, rows].astype(np.float32) * self.noise
             self.pos[rows] = p + 1
         np.clip(meas, -self.clip, self.clip, out=meas)
 
