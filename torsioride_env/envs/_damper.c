@@ -265,10 +265,11 @@ static Py_ssize_t rows_kernel(const consts *K, const mat *Y, const mat *dC, cons
         for (int r = 0; r < n; r++) {
             if (K->stop) { /* end-stop hits: a bar engaged in this control step, not in the last one */
                 double *o = (double *)on->p + (i0 + r) * on->ld, *h = (double *)hits->p + (i0 + r) * hits->ld;
-                for (int q = 0; q < nb; q++) {
-                    h[q] += eng[q][r] != 0.0 && o[q] == 0.0;
-                    o[q] = eng[q][r];
-                }
+                for (int q = 0; q < nb; q++)
+                    if (eng[q][r] != o[q]) { /* (written only when a contact starts or ends) */
+                        h[q] += eng[q][r] != 0.0;
+                        o[q] = eng[q][r];
+                    }
             }
             power[(i0 + r) * ps] = pw[r];
             lift[(i0 + r) * ls] = lf[r];

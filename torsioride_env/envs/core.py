@@ -136,6 +136,7 @@ class RideCore(FusedSteps, RideTask, EndStops):
         self._build_preroll()
         self._build_constants()
         self._build_terrain_layout()
+        self._post_ok = self.kernel and not (cfg.w_rot or cfg.w_travel or cfg.w_rate)
 
     def _build_damping(self):
         """Commanded links and bars, nominal damping and its range, the matrices' damping."""
@@ -337,7 +338,7 @@ class RideCore(FusedSteps, RideTask, EndStops):
         vehicle's numbers do not depend on the other rows (to rounding: see the module docstring)."""
         single = st.n == 1  # one vehicle and its mirrored dummy row
         R = action.shape[0]
-        wk = self._work(st, -1 if single else R)
+        wk = st.work.get(-1 if single else R) or self._work(st, -1 if single else R)
         c_bars, dC = wk["c_bars"], wk["dC"]
         if self.kernel and action.dtype == np.float32:  # compiled: the same arithmetic, one pass
             a, c_end = np.empty((R, self.nl)), np.empty((R, self.nl))
@@ -383,7 +384,10 @@ class RideCore(FusedSteps, RideTask, EndStops):
                 Z[:, :nu] = st.U[k0 % K]
             else:
                 Z[:, :nu] = st.U[st.k % K, st.wrow]
-        x, out, power, lift = self._physics(Z, dC, c_bars, wk, nxt, st)
+        if self.kernel:
+            x, out, power, lift = self._physics_kernel(wk, nxt, st)
+        else:
+            x, out, power, lift = self._physics(Z, dC, c_bars, wk, nxt, st)
         if peak:  # (the episode's peak travel: a run of columns, see task._build_observation)
             i0 = self.i_rotc[0]
             np.maximum(st.trav_peak, np.abs(out[:, i0:i0 + self.nl]).max(axis=1), out=st.trav_peak)
@@ -420,6 +424,33 @@ class RideCore(FusedSteps, RideTask, EndStops):
                                    f"control steps, truncated=True was returned): call reset()")
             self._load_block(st, tr, *stream.next_block())
         st.kend[due] += self.n_control
+
+    def _physics_kernel(self, wk, nxt, st):
+        """:meth:`_physics` with the compiled kernel, for few Python operations: the calls of
+        :meth:`_advance_fused` in the same order on the same arrays (the results of the work
+        array ``cur`` go into ``nxt``)."""
+        fz = self.fused
+        cur = 1 - nxt
+        Y = wk["Y"][nxt]
+        if _DGEMM is not None:  # the dense product, then the filters' column blocks
+            np.matmul(wk["Zd"][cur], fz.Ad, out=Y)
+            Zf = wk["Zf"][cur]
+            for (c0, c1, Af), Yf in zip(fz.filt, wk["Yf"][nxt]):
+                _damper.gemm_acc(_DGEMM, Zf, Af, Yf)
+        else:
+            np.matmul(wk["Z"][cur], fz.A, out=Y)
+        power, lf, taus = wk["power"], wk["lf"], wk["taus"]
+        stop = () if self.stops is None else (fz.s0, fz.HS, fz.LS, self.stop_K, st.stop_on, st.stop_hits)
+        ns = self.ns
+        lifted = _damper.solve(Y, ns, ns + self.n_sub * self.nb, *fz.kern, self.G_neg, wk["dC"], wk["c_bars"], taus,
+                               wk["fls"], power, lf, self.n_sub, *stop)
+        if Y.shape[0] >= GJ_MIN_ROWS and _DGEMM is not None:  # the damper torques' share (see _advance_fused)
+            _damper.gemm_acc(_DGEMM, taus, fz.C, Y)
+        else:
+            tC = wk["tC"]
+            np.matmul(taus, fz.C, out=tC)
+            Y += tC
+        return wk["xv"][nxt], wk["out"][nxt], power.copy(), (lf > 0.0) if lifted else wk["no_lift"]
 
     def _physics(self, Z, dC, c_bars, wk, nxt, st):
         """The internal steps of one control period for the rows of Z = [inputs, 1, x] (the fused
@@ -608,5 +639,4 @@ class RideCore(FusedSteps, RideTask, EndStops):
     @property
     def post_ok(self) -> bool:
         """:meth:`post` applies (compiled kernel, default reward weights)."""
-        cfg = self.cfg
-        return self.kernel and not (cfg.w_rot or cfg.w_travel or cfg.w_rate)
+        return self._post_ok
