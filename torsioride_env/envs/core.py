@@ -54,8 +54,8 @@ from ._kernel import pack_consts, resolve_kernel
 try:  # the optional compiled damper kernel (setup.py; C source: _damper.c)
     from . import _damper
 
-    if not all(hasattr(_damper, f) for f in ("solve", "post", "act", "gemm_acc", "ACT_LAYOUT", "POST_LAYOUT",
-                                             "END_STOPS")):
+    if not all(hasattr(_damper, f) for f in ("solve", "post", "act", "gemm_acc", "sense", "ACT_LAYOUT",
+                                             "POST_LAYOUT", "END_STOPS", "POST_EXTRA")):
         _damper = None  # pragma: no cover - a stale build of an older source: rebuild (pip install -e .)
 except ImportError:  # pragma: no cover - installed without a C compiler
     _damper = None
@@ -136,6 +136,7 @@ class RideCore(FusedSteps, RideTask, EndStops):
         self._build_preroll()
         self._build_constants()
         self._build_terrain_layout()
+        self._post_ok = self.kernel and not (cfg.w_rot or cfg.w_travel or cfg.w_rate)
 
     def _build_damping(self):
         """Commanded links and bars, nominal damping and its range, the matrices' damping."""
@@ -328,15 +329,16 @@ class RideCore(FusedSteps, RideTask, EndStops):
         return out[:len(rows)]
 
     # ------------------------------------------------------------------ step
-    def advance(self, st: BatchState, action: np.ndarray, check: bool = True):
+    def advance(self, st: BatchState, action: np.ndarray, check: bool = True, peak: bool = True):
         """One control step of every row of ``st``; returns (outputs (R, n_out), step arrays).
+        ``peak=False`` leaves the episode's peak travel to :meth:`post`, which updates it.
 
         Written for few numpy calls (a single environment steps two rows, so the cost of a call,
         not its arithmetic, sets its speed); every row goes through the same operations, so a
         vehicle's numbers do not depend on the other rows (to rounding: see the module docstring)."""
         single = st.n == 1  # one vehicle and its mirrored dummy row
         R = action.shape[0]
-        wk = self._work(st, -1 if single else R)
+        wk = st.work.get(-1 if single else R) or self._work(st, -1 if single else R)
         c_bars, dC = wk["c_bars"], wk["dC"]
         if self.kernel and action.dtype == np.float32:  # compiled: the same arithmetic, one pass
             a, c_end = np.empty((R, self.nl)), np.empty((R, self.nl))
@@ -356,7 +358,7 @@ class RideCore(FusedSteps, RideTask, EndStops):
                 c_phys = c_end = c_cmd
             c_bars.reshape(R, self.nl, 2)[:] = c_phys[:, :, None]  # (R, nb): both bars of a link
             np.subtract(c_bars, self.ct_min_bars, out=dC)  # commanded damping above the matrices' Ct_min
-        if (st.k >= st.kend).any():
+        if (st.k[0] >= st.kend[0]) if single else (st.k >= st.kend).any():  # (a dummy row mirrors row 0)
             self._refill(st)
         # two work arrays W0, W1 = [terrain samples | 1 | x_g (ns) | the step's other results]: a
         # step reads Z = [inputs | 1 | x] of one and writes its results into the other, whose x_g
@@ -382,9 +384,13 @@ class RideCore(FusedSteps, RideTask, EndStops):
                 Z[:, :nu] = st.U[k0 % K]
             else:
                 Z[:, :nu] = st.U[st.k % K, st.wrow]
-        x, out, power, lift = self._physics(Z, dC, c_bars, wk, nxt, st)
-        i0 = self.i_rotc[0]  # (the episode's peak travel: a run of columns, see task._build_observation)
-        np.maximum(st.trav_peak, np.abs(out[:, i0:i0 + self.nl]).max(axis=1), out=st.trav_peak)
+        if self.kernel:
+            x, out, power, lift = self._physics_kernel(wk, nxt, st)
+        else:
+            x, out, power, lift = self._physics(Z, dC, c_bars, wk, nxt, st)
+        if peak:  # (the episode's peak travel: a run of columns, see task._build_observation)
+            i0 = self.i_rotc[0]
+            np.maximum(st.trav_peak, np.abs(out[:, i0:i0 + self.nl]).max(axis=1), out=st.trav_peak)
         xn = xv[nxt]
         if x is not xn:  # (the step-by-step path, or the numpy path's lift-off redo, made a new array)
             np.copyto(xn, x)
@@ -418,6 +424,33 @@ class RideCore(FusedSteps, RideTask, EndStops):
                                    f"control steps, truncated=True was returned): call reset()")
             self._load_block(st, tr, *stream.next_block())
         st.kend[due] += self.n_control
+
+    def _physics_kernel(self, wk, nxt, st):
+        """:meth:`_physics` with the compiled kernel, for few Python operations: the calls of
+        :meth:`_advance_fused` in the same order on the same arrays (the results of the work
+        array ``cur`` go into ``nxt``)."""
+        fz = self.fused
+        cur = 1 - nxt
+        Y = wk["Y"][nxt]
+        if _DGEMM is not None:  # the dense product, then the filters' column blocks
+            np.matmul(wk["Zd"][cur], fz.Ad, out=Y)
+            Zf = wk["Zf"][cur]
+            for (c0, c1, Af), Yf in zip(fz.filt, wk["Yf"][nxt]):
+                _damper.gemm_acc(_DGEMM, Zf, Af, Yf)
+        else:
+            np.matmul(wk["Z"][cur], fz.A, out=Y)
+        power, lf, taus = wk["power"], wk["lf"], wk["taus"]
+        stop = () if self.stops is None else (fz.s0, fz.HS, fz.LS, self.stop_K, st.stop_on, st.stop_hits)
+        ns = self.ns
+        lifted = _damper.solve(Y, ns, ns + self.n_sub * self.nb, *fz.kern, self.G_neg, wk["dC"], wk["c_bars"], taus,
+                               wk["fls"], power, lf, self.n_sub, *stop)
+        if Y.shape[0] >= GJ_MIN_ROWS and _DGEMM is not None:  # the damper torques' share (see _advance_fused)
+            _damper.gemm_acc(_DGEMM, taus, fz.C, Y)
+        else:
+            tC = wk["tC"]
+            np.matmul(taus, fz.C, out=tC)
+            Y += tC
+        return wk["xv"][nxt], wk["out"][nxt], power.copy(), (lf > 0.0) if lifted else wk["no_lift"]
 
     def _physics(self, Z, dC, c_bars, wk, nxt, st):
         """The internal steps of one control period for the rows of Z = [inputs, 1, x] (the fused
@@ -462,10 +495,17 @@ class RideCore(FusedSteps, RideTask, EndStops):
             W = [np.zeros((R, zx + max(ncol, ns))) for _ in (0, 1)]
             for w in W:
                 w[:, zx - 1] = 1.0  # the constant input of the fused product (static tire loads)
-            wk = dict(Z=[w[:, :zx + ns] for w in W], Y=[w[:, zx:zx + ncol] for w in W],
+            o0 = ns + self.n_sub * nb + 4 * self.n_sub
+            Y = [w[:, zx:zx + ncol] for w in W]
+            wk = dict(Z=[w[:, :zx + ns] for w in W], Y=Y,
                       xv=[w[:, zx:zx + ns] for w in W], taus=np.zeros((R, self.n_sub * nb)), no_lift=no_lift,
                       power=np.zeros(R), c_bars=np.zeros((R, nb)), dC=np.zeros((R, nb)), lf=np.zeros(R),
-                      fls=np.zeros((R, 4 * self.n_sub)))
+                      fls=np.zeros((R, 4 * self.n_sub)), tC=np.zeros((R, ncol)),
+                      # views read by every step: the dense and the filter-state part of Z, the
+                      # filters' column runs of Y, the outputs
+                      Zd=[w[:, :fz.n_dense] for w in W], Zf=[w[:, fz.n_dense:zx + ns] for w in W],
+                      Yf=[[y[:, c0:c1] for c0, c1, _ in fz.filt] for y in Y],
+                      out=[y[:, o0:o0 + fz.n_out] for y in Y])
             if R >= GJ_MIN_ROWS and not self.kernel:
                 wk.update(M=np.zeros((nb, nb, R)), T=np.zeros((nb, nb, R)))
             wk["single"] = key == -1
@@ -509,11 +549,11 @@ class RideCore(FusedSteps, RideTask, EndStops):
         Y = wk["Y"][nxt]  # (into the other work array: see advance)
         # [x_g (ns) | r_j (n_sub nb) | F_j (4 n_sub) | out (n_out)]: the tau-free parts
         if self.kernel and _DGEMM is not None:  # a dense product over the inputs and the vehicle states,
-            nd = fz.n_dense  # the filters' column blocks
-            np.matmul(Z[:, :nd], fz.Ad, out=Y)
-            Zf = Z[:, nd:]
-            for c0, c1, Af in fz.filt:
-                _damper.gemm_acc(_DGEMM, Zf, Af, Y[:, c0:c1])
+            cur = 1 - nxt  # the filters' column blocks (views of the work arrays, made once: _work)
+            np.matmul(wk["Zd"][cur], fz.Ad, out=Y)
+            Zf = wk["Zf"][cur]
+            for (c0, c1, Af), Yf in zip(fz.filt, wk["Yf"][nxt]):
+                _damper.gemm_acc(_DGEMM, Zf, Af, Yf)
         else:
             np.matmul(Z, fz.A, out=Y)
         taus = wk["taus"]
@@ -552,12 +592,14 @@ class RideCore(FusedSteps, RideTask, EndStops):
         # the damper torques' share (C is zero on the r_j columns, already used)
         if R >= GJ_MIN_ROWS and self.kernel and _DGEMM is not None:  # into Y by BLAS dgemm (beta = 1), in place
             _damper.gemm_acc(_DGEMM, taus, fz.C, Y)
-        else:
-            Y += taus @ fz.C
+        else:  # (the product into a work array, then added: the same rounding as Y += taus @ C)
+            tC = wk["tC"]
+            np.matmul(taus, fz.C, out=tC)
+            Y += tC
         if Winv is not None:  # numpy: rows with lift-off are redone step by step (_physics)
             Fv = Y[:, f0:o0]  # total vertical tire forces at the start of each internal step
             lift = (Fv < 0.0).any(axis=1) if Fv.min() < 0.0 else None
-        return wk["xv"][nxt], Y[:, o0:o0 + fz.n_out], power, lift  # (x_g: the view advance expects)
+        return wk["xv"][nxt], wk["out"][nxt], power, lift  # (x_g: the view advance expects)
 
     def _non_finite(self, out, st):
         bad = [int(i) for i in np.nonzero(~np.isfinite(out).all(axis=1))[0]]
@@ -578,21 +620,23 @@ class RideCore(FusedSteps, RideTask, EndStops):
         return out
 
     def post(self, out, st: BatchState, si: dict):
-        """Observation (R, n_obs) and metrics (R, 16) of every row after :meth:`advance` (with the
+        """Observation (R, n_obs) and metrics (R, 18) of every row after :meth:`advance` (with the
         default reward weights only; the compiled kernel, see ``post`` in _damper.c): updates the
-        episode sums as :meth:`reward_and_metrics` does.  ``met`` columns: comfort reward, rms
+        episode sums as :meth:`reward_and_metrics` does and the episode's peak travel as
+        :meth:`advance` does.  ``met`` columns (``_common.MET_COLUMNS``): comfort reward, rms
         (weighted x y z roll pitch, unweighted x y z roll pitch), a_v, A8, travel rms, mean damper
-        power, this step's mean-square travel.  Raises on a non-finite output."""
+        power, this step's mean-square travel, the episode's peak travel (rad) and end-stop hits
+        (all bars).  Raises on a non-finite output."""
         R = out.shape[0]
         obs = np.empty((R, self.n_obs), dtype=np.float32)
-        met = np.empty((R, 16))
+        met = np.empty((R, 18))
         if _damper.post(out, obs, met, st.c_app, si["power"], st.ep, st.acc_w, st.acc_travel, st.acc_power,
-                        self.post_K, self.n_meas, self.nl, self.i_iso0, self.i_rotc[0]):
+                        self.post_K, self.n_meas, self.nl, self.i_iso0, self.i_rotc[0], st.trav_peak,
+                        st.stop_hits):
             self._non_finite(out, st)
         return obs, met
 
     @property
     def post_ok(self) -> bool:
         """:meth:`post` applies (compiled kernel, default reward weights)."""
-        cfg = self.cfg
-        return self.kernel and not (cfg.w_rot or cfg.w_travel or cfg.w_rate)
+        return self._post_ok
