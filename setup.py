@@ -14,4 +14,7 @@ import sys
 _flags = [] if sys.platform == "win32" else ["-ffp-contract=off"]
 
 setup(ext_modules=[Extension("torsioride_env.envs._damper", ["torsioride_env/envs/_damper.c"],
-                             extra_compile_args=_flags, optional=True)])
+                             extra_compile_args=_flags, optional=True),
+                   # forward and adjoint of the ride model over a horizon (torsioride_env.control.horizon)
+                   Extension("torsioride_env.control._horizon", ["torsioride_env/control/_horizon.c"],
+                             extra_compile_args=_flags + ["-O3"], optional=True)])

@@ -1,0 +1,1 @@
+"""Control layer: model-based controllers and their model sweeps."""
