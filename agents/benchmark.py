@@ -19,6 +19,7 @@ same as with ``jobs=1``.
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 
@@ -28,7 +29,11 @@ from .design import check_compatible, design_env, design_kwargs, make_designed
 #: seed of the bootstrap generators of the JSON statistics (the same command prints the same intervals)
 STATS_SEED = 20260
 #: relative cost of a controller's evaluation (to balance ``jobs`` processes); others count 1
-COST = {"best_constant": 4.0, "mpc": 6.0, "lqg": 2.0, "bound": 30.0}
+COST = {"best_constant": 4.0, "mpc": 6.0, "lqg": 2.0, "bound": 30.0, "nmpc": 40.0, "nmpc_preview": 40.0}
+#: controllers whose terrains are split over processes (their cost is the controller's own)
+SPLIT_TERRAINS = ("nmpc", "nmpc_preview")
+#: processes a split controller runs in (at most the cores)
+SPLIT_WORKERS = 2
 
 
 def _key(kw: dict) -> str:
@@ -37,7 +42,7 @@ def _key(kw: dict) -> str:
 
 def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, design="nominal",
                     record_seat: bool = False, jobs: int = 1, log=None, track: str | None = None,
-                    record_schedules: bool = False) -> dict:
+                    record_schedules: bool = False, split: bool = True) -> dict:
     """Run the built-in controllers ``names`` (and ``policy``, a PolicyController, as "policy")
     on the terrains ``seeds``; ``env_kwargs`` are the evaluation environment's arguments (a
     controller needing another observation mode gets it).  Returns ``{"episodes", "described",
@@ -88,9 +93,16 @@ def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, desi
             if log:
                 log(f"  {name} on the {kw.get('obs_mode', 'sensors')} track ...")
             ctrl = Recorder(ctrl) if record_schedules else ctrl  # (the bound starts from the realised schedules)
-            res = run_episodes(ctrl, kw, seeds, record_seat=record_seat, venv=venv)
-            if record_schedules:
-                out["schedules"][name] = ctrl.schedule()
+            workers = min(SPLIT_WORKERS, os.cpu_count() or 1, len(seeds))
+            if split and name in SPLIT_TERRAINS and workers > 1 and not record_seat:
+                res = _run_split(name, kw, seeds, design, record_schedules, workers)
+                if record_schedules:
+                    out["schedules"][name] = res["schedule"]
+            else:
+                res = run_episodes(ctrl, kw, seeds, record_seat=record_seat, venv=venv)
+                if record_schedules:
+                    out["schedules"][name] = ctrl.schedule()
+            out.setdefault("compute", {})[name] = res["call_ms"]
             out["episodes"][name] = res["episodes"]
             out["described"][name] = ctrl.describe()
             out["controllers"][name] = ctrl
@@ -113,6 +125,47 @@ def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, desi
     return out
 
 
+def _split_worker(args):
+    """One share of a split controller's terrains (a worker process): its own vector env over them."""
+    name, kw, seeds, design, record_schedules = args
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    from .evaluation import make_vec_env, run_episodes
+    from .yardstick_eval import Recorder
+
+    torch.set_num_threads(1)
+    with threadpool_limits(limits=1, user_api="blas"):
+        venv = make_vec_env(len(seeds), **kw)
+        try:
+            ctrl = make_designed(name, venv, design_kwargs(kw, design))
+            ctrl = Recorder(ctrl) if record_schedules else ctrl
+            res = run_episodes(ctrl, kw, seeds, venv=venv)
+            if record_schedules:
+                res["schedule"] = ctrl.schedule()
+        finally:
+            venv.close()
+    return res
+
+
+def _run_split(name, kw, seeds, design, record_schedules, workers) -> dict:
+    """``run_episodes`` of ``name`` with its terrains in ``workers`` processes (the vector env
+    reproduces single environments exactly, so the episodes are those of one run over all)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    parts = [list(p) for p in np.array_split(np.asarray(seeds), workers) if len(p)]
+    with ProcessPoolExecutor(max_workers=len(parts) - 1, mp_context=mp.get_context("spawn")) as ex:
+        futs = [ex.submit(_split_worker, (name, kw, [int(v) for v in p], design, record_schedules)) for p in parts[1:]]
+        res = [_split_worker((name, kw, [int(v) for v in parts[0]], design, record_schedules))]
+        res += [f.result() for f in futs]
+    out = {"episodes": [e for r in res for e in r["episodes"]],
+           "call_ms": np.concatenate([r["call_ms"] for r in res])}
+    if record_schedules:
+        out["schedule"] = np.concatenate([r["schedule"] for r in res], axis=0)
+    return out
+
+
 #: environment settings that change what an action or an observation means: a policy is run with its own
 POLICY_ENV_KEYS = ("ct_range", "control_period", "dt", "actuator_lag", "preview", "preview_points")
 
@@ -129,7 +182,8 @@ def _worker(args):
 
     torch.set_num_threads(1)
     with threadpool_limits(limits=1, user_api="blas"):
-        r = run_controllers(names, env_kwargs, seeds, None, design, record_seat, 1, None, track, record_schedules)
+        r = run_controllers(names, env_kwargs, seeds, None, design, record_seat, 1, None, track, record_schedules,
+                            split=False)
     r["config"] = None  # (the parent has its own)
     r["controllers"] = {}
     return r
@@ -162,7 +216,7 @@ def _run_parallel(names, env_kwargs, seeds, policy, design, record_seat, jobs, l
            "config": first["config"], "controllers": first["controllers"]}
     envs = {}
     for p in parts:
-        for k in ("episodes", "described", "seat", "signals", "meta", "schedules", "obs_modes"):
+        for k in ("episodes", "described", "seat", "signals", "meta", "schedules", "obs_modes", "compute"):
             out.setdefault(k, {}).update(p.get(k, {}))
         envs.update({_key(e): e for e in p["envs"]})
     order = [n for n in names] + (["policy"] if policy else [])
@@ -194,4 +248,8 @@ def controller_results(run: dict, agg: str = "rms", seed: int = STATS_SEED) -> d
             r["obs_mode"] = run["obs_modes"][n]  # the observation (track) the controller ran on
         if n in run.get("described", {}):
             r["controller"] = run["described"][n]
+        if n in run.get("compute", {}):
+            from .evaluation import compute_stats
+
+            r["compute_ms"] = compute_stats(run["compute"][n])
     return results

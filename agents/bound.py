@@ -468,49 +468,83 @@ def lag_adjoint(g: np.ndarray, lag_mean: float, lag_end: float) -> np.ndarray:
     return out
 
 
-def solve_commands(P: BoundProblem, starts: dict, c0, lag, time_limit: float = 30.0, maxiter: int = 100000,
-                   ftol: float = 1e-12) -> dict:
+#: iteration cap of the commanded-schedule search per start (evaluate.py's bound)
+COMMAND_MAXITER = 1000
+#: it stops once J fell by at most this share over its last 10 iterations (the convergence test)
+COMMAND_RTOL = 1e-4
+#: the last-10 relative change at or below which a start is reported ``converged``
+CONVERGED_RTOL = 1e-3
+#: L-BFGS-B's projected-gradient tolerance (max norm, J per unit of the scaled command)
+COMMAND_PGTOL = 1e-12
+
+
+def horizon_problem(P: BoundProblem):
+    """The episode of ``P`` as a :class:`torsioride_env.control.horizon.HorizonModel` with its
+    terrain inputs and reduced start state (the same recursion; the compiled kernel when built)."""
+    from torsioride_env.control.horizon import HorizonModel
+
+    m = HorizonModel.build(P.d, P.bars, P.wts)
+    inp = (np.ascontiguousarray(P.gw[:, m.idx]), np.ascontiguousarray(P.rw), np.ascontiguousarray(P.Fw))
+    return m, inp, m.reduce_state(P.x0)
+
+
+def solve_commands(P: BoundProblem, starts: dict, c0, lag, maxiter: int = COMMAND_MAXITER,
+                   rtol: float = COMMAND_RTOL, pgtol: float = COMMAND_PGTOL, kernel: bool | None = None) -> dict:
     """Best *commanded* schedule (K, nl) over L-BFGS-B runs from the named command schedules
     ``starts`` (e.g. the realised commands of the best causal controllers on this terrain), with the
     env's actuator lag ``lag`` = (lag_mean, lag_end) in the model, so that the schedule is exactly
-    what the env applies when replayed; ``time_limit`` s per start.  L-BFGS-B descends
-    monotonically, so the result is never worse on the model than its best start.  Returns
-    ``cmd``, ``J``, ``A8`` (the model's), ``start`` and per start ``A8_start``, ``A8``, iterations,
-    seconds, the projected-gradient norm at the end (``pg_norm``, in units of J per unit of the scaled
-    command, 0 at a stationary point) and the relative decrease of J over its last 10 iterations
-    (``last10_rel``): the optimality evidence."""
+    what the env applies when replayed.
+
+    Each run stops on counts and tests only, never on time, so the result depends on nothing but
+    the inputs: at ``maxiter`` iterations, when J fell by at most ``rtol`` (relative) over its last
+    10 iterations, or at L-BFGS-B's own tests (projected-gradient max norm ``pgtol``, relative
+    reduction 1e-15).  L-BFGS-B descends monotonically, so the result is never worse on the model
+    than its best start.  Returns ``cmd``, ``J``, ``A8`` (the model's), ``start`` and per start
+    ``A8_start``, ``A8``, ``iterations``, ``evaluations``, ``seconds`` (informative), the
+    projected-gradient norm at the end (``pg_norm`` (2-norm) and ``pg_max``, J per unit of the
+    scaled command, 0 at a stationary point), the relative decrease of J over its last 10
+    iterations (``last10_rel``), ``converged`` (``last10_rel <= CONVERGED_RTOL``), ``stop`` (which
+    test ended it) and ``message``: the optimality evidence."""
+    from torsioride_env.control.horizon import cost_grad
+
     span = P.ct_max - P.ct_min
     lm, le = (float(v) for v in lag)
+    m, inp, x0 = horizon_problem(P)
+    c0 = np.asarray(c0, float)
     best, report = None, {}
     for name, cmd0 in starts.items():
         u0 = np.clip((np.asarray(cmd0, float).reshape(P.K, P.nl) - P.ct_min) / span, 0.0, 1.0).ravel()
-        hist, t0 = [], time.perf_counter()
-        last = {}
+        hist, t0, n_eval = [], time.perf_counter(), [0]
+        why = ["lbfgsb"]
 
         def fun(u):
             cmd = P.ct_min + u.reshape(P.K, P.nl) * span
-            fw = forward(P, lag_apply(cmd, c0, lm, le), keep=True)
-            g = lag_adjoint(gradient(P, fw), lm, le) * span
-            last.update(J=fw["J"], g=g.ravel())
-            return fw["J"], g.ravel()
+            J, g, _ = cost_grad(m, inp, x0, cmd, c0, P.ct_min, (lm, le), P.n_sub, kernel=kernel)
+            n_eval[0] += 1
+            return J, (g * span).ravel()
 
         def stop(intermediate_result):
             hist.append(float(intermediate_result.fun))
-            if time.perf_counter() - t0 > time_limit:
+            if len(hist) > 10 and (hist[-11] - hist[-1]) <= rtol * hist[-1]:
+                why[0] = "last10"
                 raise StopIteration
 
         J0 = fun(u0)[0]
         r = minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * u0.size, callback=stop,
-                     options=dict(maxiter=maxiter, ftol=ftol, gtol=1e-14, maxcor=20))
+                     options=dict(maxiter=maxiter, maxfun=10 * maxiter, ftol=1e-15, gtol=pgtol, maxcor=20))
+        if why[0] == "lbfgsb" and int(r.nit) >= maxiter:
+            why[0] = "maxiter"
         u = np.clip(r.x, 0.0, 1.0)
         J, g = fun(u)
         pg = np.where((u <= 0.0) & (g > 0) | (u >= 1.0) & (g < 0), 0.0, g)
         last10 = (hist[-11] - hist[-1]) / hist[-1] if len(hist) > 10 else None
         cmd = P.ct_min + u.reshape(P.K, P.nl) * span
         a8 = float(P.a8_factor * np.sqrt(J))
-        report[name] = {"A8_start": float(P.a8_factor * np.sqrt(J0)), "A8": a8, "iterations": int(r.nit),
-                        "seconds": time.perf_counter() - t0, "pg_norm": float(np.linalg.norm(pg)),
-                        "last10_rel": last10, "message": str(r.message)}
+        report[name] = {"A8_start": float(P.a8_factor * np.sqrt(J0)), "A8": a8, "iterations": len(hist),
+                        "evaluations": n_eval[0], "seconds": time.perf_counter() - t0,
+                        "pg_norm": float(np.linalg.norm(pg)), "pg_max": float(np.abs(pg).max()),
+                        "last10_rel": last10, "converged": bool(last10 is not None and last10 <= CONVERGED_RTOL),
+                        "stop": why[0], "message": str(r.message)}
         if best is None or J < best[1]:
             best = (name, J, cmd)
     name, J, cmd = best

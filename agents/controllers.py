@@ -82,7 +82,9 @@ LAWS = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed")
 CLIPPED_LQR_RHO = {"front": 1e-8, "rear": 1e-8, "both": 3e-8}
 #: baselines with the wheelbase preview of the rear terrain (agents.preview; issue 13)
 PREVIEW = ("preview_lqg",)
-BUILTIN = ("passive", "best_constant") + CLASSIC + ("mpc",) + PREVIEW
+#: causal long-horizon MPC on the exact discrete model (torsioride_env.control.nmpc)
+NMPC = ("nmpc", "nmpc_preview")
+BUILTIN = ("passive", "best_constant") + CLASSIC + ("mpc",) + PREVIEW + NMPC
 #: the evaluation tracks: the realistic sensor set (default) and the oracle full state
 TRACKS = ("sensors", "state")
 
@@ -439,6 +441,10 @@ def make_controller(name: str, env) -> Controller:
         from .mpc import SemiActiveMPC
 
         return SemiActiveMPC(env)
+    if name in NMPC:
+        from torsioride_env.control.nmpc import NMPC as _NMPC
+
+        return _NMPC(env, preview=name == "nmpc_preview")
     if name in CLASSIC:
         return SemiActiveLaw(env, name)
     raise ValueError(f"unknown controller {name!r}; choose from {', '.join(BUILTIN)} (or --policy)")

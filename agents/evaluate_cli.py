@@ -46,8 +46,9 @@ def parse_args(argv, prog: str = "torsioride-evaluate"):
     p.add_argument("--obs", default="sensors", choices=("sensors", "state"),
                    help="evaluation track: sensors (realistic, default) or state (oracle); clipped_lqr always "
                         "runs on state, lqg on sensors")
-    p.add_argument("--bound-seconds", type=float, default=None,
-                   help="L-BFGS-B seconds per terrain of the 'bound' controller (default 40)")
+    p.add_argument("--bound-iterations", type=int, default=None,
+                   help="L-BFGS-B iteration cap per start and terrain of the 'bound' controller (default 1000; "
+                        "it also stops on its convergence test)")
     p.add_argument("--seed", type=int, default=0, help="offset of the evaluation terrain seeds (10000 + seed + k)")
     p.add_argument("--episodes", type=int, default=16, help="number of evaluation terrains (default 16)")
     p.add_argument("--episode-s", type=float, default=None, help="episode length in s (default: the env's)")
@@ -123,7 +124,8 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
         if n not in BUILTIN:
             return fail(f"unknown controller {n!r}; choose from {', '.join(BUILTIN)} (or --policy PATH)")
     if args.all or (not names and args.policy is None):
-        names = [n for n in BUILTIN if n not in ("mpc", "bound")] + [n for n in names if n in ("mpc", "bound")]
+        slow = ("mpc", "bound", "nmpc", "nmpc_preview")
+        names = [n for n in BUILTIN if n not in slow] + [n for n in names if n in slow]
     if "passive" not in names:
         names.insert(0, "passive")
     names = list(dict.fromkeys(names))
@@ -176,9 +178,11 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     record = args.plot is not None or args.export_signals is not None
     run = run_controllers([n for n in names if n != "bound"], base, seeds, policy, design, record_seat=record,
                           jobs=args.jobs, log=log, track=args.obs, record_schedules=want_bound)
-    bound_record = add_bound(run, base, args.obs, seeds, args.bound_seconds, log) if want_bound else None
+    bound_record = add_bound(run, base, args.obs, seeds, args.bound_iterations, log) if want_bound else None
     results = controller_results(run)
+    bound_arrays = None
     if bound_record is not None:
+        bound_arrays = {"actions": bound_record.pop("actions"), "cmd": bound_record.pop("cmd")}
         results["bound"]["bound"] = bound_record
     tracks = dict(run.get("obs_modes", {}))
     c = run["config"]  # the environment's validated configuration
@@ -191,6 +195,15 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
           f"(seeds {seeds[0]}..{seeds[-1]}), track {track_label(args.obs)}")
     print(yardstick_report(results, tracks, config, args.obs, format_table))
     if args.json:
+        if bound_arrays is not None:  # the bound's commanded schedules, to replay them
+            import numpy as np
+
+            npz = Path(args.json).with_name(Path(args.json).stem + "_bound.npz")
+            np.savez_compressed(npz, seeds=np.array(seeds), cmd=bound_arrays["cmd"], actions=bound_arrays["actions"])
+            results["bound"]["bound"]["schedule_file"] = npz.name
+            results["bound"]["bound"]["schedule_note"] = (
+                "cmd: commanded damping (terrain, control step, link), N m s/rad; actions: the same as env actions "
+                "in [-1, 1]; replay: step a fresh env reset with the terrain seed with actions[i]")
         Path(args.json).write_text(json.dumps({"controllers": results, "config": config}, indent=2, default=float))
         print(f"wrote {args.json}")
     write_requested(args, {"episodes": run["episodes"], "meta": run["meta"], "signals": run["signals"]},

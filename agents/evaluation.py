@@ -12,6 +12,8 @@ Aggregation over episodes of equal length: rms values are combined as
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from .vec import EVAL_SEED_BASE
@@ -87,8 +89,11 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
         link_sq, link_max = np.zeros((n, len(links))), np.zeros((n, len(links)))
         steps = np.zeros(n)
         seat = [] if record_seat else None
+        call_ms = []  # per call: wall time of the controller / vehicles acted for (ms per vehicle-step)
         while not done.all():
+            t0 = time.perf_counter()
             act = controller(obs)
+            call_ms.append((time.perf_counter() - t0) * 1e3 / n)
             obs, rew, term, trunc, infos = venv.step(act)
             live = ~done
             p = np.asarray(infos["damper_power"], float).reshape(n)  # W, all suspended links
@@ -124,12 +129,22 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
         final[i]["travel_rms"] = float(np.sqrt(travel_sq[i] / st[i]))
         final[i]["travel_max"] = float(travel_max[i])
         final[i]["travel_axle"] = _per_axle(links, link_sq[i] / st[i], link_max[i], final[i].pop("stop_hits_link"))
-    out = {"episodes": final}
+    out = {"episodes": final, "call_ms": np.asarray(call_ms)}
     if record_seat and seat:
         # (n, T, k) per signal; equal-length episodes (the evaluation's); "seat" = the raw seat_acc
         out["signals"] = {k: np.stack([s[k] for s in seat], axis=1) for k in seat[0]}
         out["seat"] = out["signals"]["seat_acc"]
     return out
+
+
+def compute_stats(call_ms) -> dict | None:
+    """``compute_ms`` of a controller: the wall time of one call divided by the vehicles it acted
+    for (ms per vehicle and control step, one process on one core), mean and 99th percentile over
+    the calls."""
+    c = np.asarray(call_ms, float)
+    if not c.size:
+        return None
+    return {"mean": float(c.mean()), "p99": float(np.percentile(c, 99)), "calls": int(c.size)}
 
 
 def _per_axle(links, ms, peak, hits) -> dict:
@@ -204,7 +219,7 @@ def format_table(results: dict) -> str:
     """Plain-text table of the summaries (one row per controller)."""
     w = max([15] + [len(n) + 1 for n in results])  # (names may carry their track)
     head = (f"{'controller':<{w}}" + "".join(f"{'aw_' + a:>9}" for a in AXES) + f"{'a_v':>8}{'A(8)':>8}{'dA8 %':>8}"
-            + f"{'P_rms W':>10}{'trav rad':>10}")
+            + f"{'P_rms W':>10}{'trav rad':>10}{'ms/step':>9}{'p99 ms':>8}")
     lines = [head, "-" * len(head)]
     for name, r in results.items():
         ch = r.get("A8_change_pct")
@@ -213,7 +228,9 @@ def format_table(results: dict) -> str:
         lines.append(f"{name:<{w}}" + "".join(f"{r['weighted'][a]:9.4f}" for a in AXES) + f"{r['a_v']:8.4f}{r['A8']:8.4f}"
                      + (f"{ch:+8.1f}" if ch is not None else f"{'':>8}")
                      + (f"{p:10.1f}" if p is not None else f"{'n/a':>10}")
-                     + (f"{t:10.4f}" if t is not None else f"{'n/a':>10}"))
+                     + (f"{t:10.4f}" if t is not None else f"{'n/a':>10}")
+                     + (f"{cm['mean']:9.3f}{cm['p99']:8.2f}" if (cm := r.get("compute_ms")) else f"{'':>17}"))
     lines.append("weighted rms: m/s^2 (x, y, z; Wd, Wd, Wk), rad/s^2 (roll, pitch; We); a_v, A(8) in m/s^2; "
-                 "dA8 against passive")
+                 "dA8 against passive; ms/step: controller time per vehicle and control step (mean, 99th "
+                 "percentile over the calls; one process per core)")
     return "\n".join(lines)

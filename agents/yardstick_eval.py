@@ -9,11 +9,11 @@ Units: A(8) in m/s^2 (4 h exposure), changes in %, gap closed as a fraction, tim
   tables label each row with its track.
 * ``bound``: on each terrain, the best *commanded* damping schedule found by L-BFGS-B on the env's
   exact discrete model with its actuator lag (:func:`agents.bound.solve_commands`), started from
-  the realised commands of the best causal controller of this evaluation on that terrain
-  (``1 - CONSTANT_SHARE`` of the time) and from the constant command of ``best_constant`` (the
-  constant damping with the lowest frequency-domain A(8), ``CONSTANT_SHARE``; it reaches far deeper
-  optima than the nominal, passive, command: both axles, terrain 10000, 24 s each: 0.365 against
-  0.510 m/s^2);
+  the realised commands of the best causal controller of this evaluation on that terrain and from
+  the constant command of ``best_constant`` (the constant damping with the lowest
+  frequency-domain A(8); it reaches far deeper optima than the nominal, passive, command); each
+  start stops on an iteration count or a convergence test (never on time), so the bound is the
+  same on any machine load;
   terrains are solved in parallel processes (``workers``).  The reported A(8) is the schedule
   replayed through the environment.  The descent is monotone on the model, which is the env's to
   rounding, so the bound is below every causal controller on every terrain; should the replay of
@@ -29,14 +29,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-#: L-BFGS-B seconds per terrain of the bound (split over its starts)
-BOUND_SECONDS = 40.0
 #: causal controllers whose realised schedules start the bound, per terrain (best first)
 BOUND_STARTS = 1
-#: share of the bound's time given to the start from the constant command of best_constant, which
-#: reaches deeper optima than a causal controller's schedule or the nominal command (docs/agents.md);
-#: the rest goes to the causal starts (which make the bound below every causal controller)
-CONSTANT_SHARE = 0.6
 
 
 def track_label(mode: str | None) -> str:
@@ -70,7 +64,8 @@ class Recorder:
 
 
 def _bound_one(job):
-    """One terrain (a worker process): (seed, A8 of the model, commands as actions (K, nl), report)."""
+    """One terrain (a worker process): (seed, A8 of the model, commands as actions (K, nl), report,
+    commanded damping (K, nl))."""
     from threadpoolctl import threadpool_limits
 
     import gymnasium as gym
@@ -78,22 +73,16 @@ def _bound_one(job):
     import torsioride_env  # noqa: F401
     from . import bound as B
 
-    env_kw, seed, starts, seconds, const = job
+    env_kw, seed, starts, maxiter, const = job
     with threadpool_limits(limits=1, user_api="blas"):
         env = gym.make("TorsioRide-v0", **dict(env_kw, obs_mode="state"))
         u = env.unwrapped
         P, _ = B.problem_from_env(env, seed)
         cmds = {name: u.action_to_ct(a) for name, a in starts.items()}
-        res = B.solve_commands(P, cmds, u.ct_nominal, u.config.lag_weights,
-                               time_limit=(1.0 - CONSTANT_SHARE) * seconds / max(len(cmds), 1))
-        if CONSTANT_SHARE > 0:
-            rp = B.solve_commands(P, {"best_constant": np.tile(u.action_to_ct(const), (P.K, 1))}, u.ct_nominal,
-                                  u.config.lag_weights, time_limit=CONSTANT_SHARE * seconds)
-            res["starts"].update(rp["starts"])
-            if rp["J"] < res["J"]:
-                res.update({k: rp[k] for k in ("cmd", "J", "A8", "start")})
+        cmds["best_constant"] = np.tile(u.action_to_ct(const), (P.K, 1))
+        res = B.solve_commands(P, cmds, u.ct_nominal, u.config.lag_weights, maxiter=maxiter)
         env.close()
-    return seed, res["A8"], u.ct_to_action(res["cmd"]), {"start": res["start"], "starts": res["starts"]}
+    return seed, res["A8"], u.ct_to_action(res["cmd"]), {"start": res["start"], "starts": res["starts"]}, res["cmd"]
 
 
 def best_constant_action(env_kw: dict, schedules: dict) -> np.ndarray:
@@ -113,11 +102,15 @@ def best_constant_action(env_kw: dict, schedules: dict) -> np.ndarray:
         env.close()
 
 
-def run_bound(env_kw: dict, seeds: list, per_terrain: dict, schedules: dict, seconds: float = BOUND_SECONDS,
+def run_bound(env_kw: dict, seeds: list, per_terrain: dict, schedules: dict, maxiter: int | None = None,
               workers: int | None = None, log=print) -> dict:
     """The bound on every terrain (module docstring).  ``per_terrain``: {controller: A8 per seed};
-    ``schedules``: {controller: actions (N, K, nl)} of the causal controllers.  Returns
-    ``{"per_terrain", "model_A8", "runs", "fallbacks", "seconds", "replay_A8"}``."""
+    ``schedules``: {controller: actions (N, K, nl)} of the causal controllers; ``maxiter``: the
+    iteration cap per start (default :data:`agents.bound.COMMAND_MAXITER`).  Returns
+    ``{"per_terrain", "model_A8", "runs", "convergence", "fallbacks", "seconds", "replay_A8",
+    "actions", "cmd"}`` (``actions`` / ``cmd``: the commanded schedules (N, K, nl), env actions and
+    N m s/rad; ``convergence``: per terrain the record of its best start)."""
+    from .bound import COMMAND_MAXITER, COMMAND_RTOL, CONVERGED_RTOL
     from .bound import ScheduleController
     from .evaluation import run_episodes
 
@@ -128,10 +121,12 @@ def run_bound(env_kw: dict, seeds: list, per_terrain: dict, schedules: dict, sec
     jobs = []
     for j, s in enumerate(seeds):
         order = np.argsort(A[:, j], kind="stable")[:BOUND_STARTS]
-        jobs.append((env_kw, int(s), {names[i]: schedules[names[i]][j] for i in order}, float(seconds), const))
+        jobs.append((env_kw, int(s), {names[i]: schedules[names[i]][j] for i in order},
+                     int(maxiter or COMMAND_MAXITER), const))
     workers = workers or min(len(jobs), max(1, min(2, os.cpu_count() or 1)))
-    log(f"bound: {len(jobs)} terrains, {seconds:.0f} s each, {workers} processes, starts from the best "
-        f"causal schedule of each terrain and from best_constant's constant one")
+    log(f"bound: {len(jobs)} terrains, {workers} processes, starts from the best causal schedule of each terrain "
+        f"and from best_constant's constant one; each stops at {int(maxiter or COMMAND_MAXITER)} iterations or a "
+        f"relative change <= {COMMAND_RTOL:g} over 10 iterations")
     out = {}
     if workers > 1:
         with ProcessPoolExecutor(workers) as ex:
@@ -154,10 +149,18 @@ def run_bound(env_kw: dict, seeds: list, per_terrain: dict, schedules: dict, sec
         else:
             final.append(float(best_causal[j]))
             fallbacks += 1
+    conv = []
+    for s in seeds:
+        rec = out[int(s)][3]
+        b = rec["starts"][rec["start"]]
+        conv.append({"seed": int(s), "start": rec["start"], "iterations": b["iterations"], "pg_norm": b["pg_norm"],
+                     "last10_rel": b["last10_rel"], "converged": b["converged"]})
     return {"per_terrain": final, "replay_A8": [float(v) for v in replay], "model_A8": [out[int(s)][1] for s in seeds],
             "replay_episodes": replay_eps, "best_causal": [names[i] for i in A.argmin(axis=0)],
-            "runs": {str(s): out[int(s)][3] for s in seeds}, "fallbacks": fallbacks,
-            "seconds": time.perf_counter() - t0}
+            "runs": {str(s): out[int(s)][3] for s in seeds}, "convergence": conv,
+            "converged_rtol": CONVERGED_RTOL, "all_converged": all(c["converged"] for c in conv),
+            "fallbacks": fallbacks, "seconds": time.perf_counter() - t0, "actions": acts,
+            "cmd": np.array([out[int(s)][4] for s in seeds])}
 
 
 def yardstick_table(results: dict, tracks: dict, rng) -> tuple[str, dict]:
@@ -194,7 +197,7 @@ def yardstick_table(results: dict, tracks: dict, rng) -> tuple[str, dict]:
     return "\n".join(lines), {"summary": summ, "comparisons": cmp_}
 
 
-def add_bound(run: dict, base: dict, obs: str, seeds: list, seconds: float | None, log) -> dict:
+def add_bound(run: dict, base: dict, obs: str, seeds: list, maxiter: int | None, log) -> dict:
     """Run the bound (:func:`run_bound`) on the terrains of ``run`` (:func:`agents.benchmark.run_controllers`
     with ``record_schedules``) and add it as the controller ``bound``: its episodes are the replays
     of its schedules through the environment (on a terrain where the search found nothing better
@@ -203,8 +206,7 @@ def add_bound(run: dict, base: dict, obs: str, seeds: list, seconds: float | Non
     from .evaluation import with_time_limit
 
     per = {n: [e["A8"] for e in eps] for n, eps in run["episodes"].items()}
-    b = run_bound(with_time_limit(dict(base, obs_mode=obs)), seeds, per, run["schedules"],
-                  **({} if seconds is None else {"seconds": seconds}), log=log)
+    b = run_bound(with_time_limit(dict(base, obs_mode=obs)), seeds, per, run["schedules"], maxiter=maxiter, log=log)
     eps = []
     for j, e in enumerate(b.pop("replay_episodes")):
         if b["replay_A8"][j] <= b["per_terrain"][j]:

@@ -267,7 +267,7 @@ def test_command_bound_improves_its_start_and_replays_exactly_in_the_lagged_env(
     rec = Recorder(make_controller("clipped_lqr", env))
     a8_lqr = run_episodes(rec, kw, [10000])["episodes"][0]["A8"]
     cmd0 = u.action_to_ct(rec.schedule()[0])
-    res = B.solve_commands(P, {"clipped_lqr": cmd0}, u.ct_nominal, u.config.lag_weights, time_limit=10.0)
+    res = B.solve_commands(P, {"clipped_lqr": cmd0}, u.ct_nominal, u.config.lag_weights, maxiter=200)
     assert res["starts"]["clipped_lqr"]["A8_start"] == pytest.approx(a8_lqr, rel=1e-6)
     assert res["A8"] < a8_lqr
     replay = run_episodes(B.ScheduleController(u.ct_to_action(res["cmd"])[None]), kw, [10000])["episodes"][0]["A8"]

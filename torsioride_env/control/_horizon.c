@@ -35,7 +35,7 @@
    cost, at the control instants i = n_sub (k + 1):
        J = (1/H) sum_k [ sum_a wts_a (Cw_a x)^2 + w_travel sum_b max(0, |Rot_b x| - r_travel)^2 ]
    adjoint (lam = dJ/dx_{i+1}), per internal step backwards:
-       mu = GtB^T lam,  nu = (I - G^T D_k)^-1 mu,  dJ/dD_k += s nu (elementwise)
+       mu = GtB^T lam,  nu = (I - G^T D_k)^-1 mu = mu + G^T W_k^-T D_k mu,  dJ/dD_k += s nu (elementwise)
        dJ/dx_i = Phi^T lam + R1^T (D_k nu) - Ctf^T diag(F < 0) (Gl^T lam + GlR^T D_k nu)
    and dJ/dcmd through the lag's transpose.  The lift-off switch is differentiated where it is
    smooth (almost everywhere). */
@@ -109,7 +109,14 @@ static inline double dot(const double *a, const double *b, Py_ssize_t n)
 
 /* y[p0:p1] += sum_{j0 <= j < j1} A[j, p0:p1] v[j] (A row-major with row length ld), four rows of A
    at a time in a fixed order (deterministic) */
-static inline void axpy4(double *restrict y, const double *restrict A, const double *restrict v, Py_ssize_t j0,
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+/* AVX2 and baseline clones (the same operations per element: identical results without FMA contraction) */
+#define CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define CLONES
+#endif
+
+CLONES static void axpy4(double *restrict y, const double *restrict A, const double *restrict v, Py_ssize_t j0,
                          Py_ssize_t j1, Py_ssize_t p0, Py_ssize_t p1, Py_ssize_t ld)
 {
     Py_ssize_t j = j0;
@@ -167,7 +174,7 @@ static PyObject *cost_grad(PyObject *self, PyObject *args)
     }
     bufs MB = {.n = 0}, IB = {.n = 0}, VB = {.n = 0};
     PyObject *ret = NULL;
-    double *X = NULL, *S = NULL, *Wi = NULL, *Vi = NULL, *gD = NULL, *cm = NULL;
+    double *X = NULL, *S = NULL, *Wi = NULL, *gD = NULL, *cm = NULL;
     char *lift = NULL;
     /* sizes from x0, G, cmd, R1 */
     if (get(&VB, ox0, -1, 0, "x0") < 0 || get(&VB, ocmd, -1, 0, "cmd") < 0 || get(&VB, oc0, -1, 0, "c0") < 0 ||
@@ -226,11 +233,10 @@ static PyObject *cost_grad(PyObject *self, PyObject *args)
     X = malloc(sizeof(double) * (size_t)((T + 1) * ns));
     S = malloc(sizeof(double) * (size_t)(T * nb));
     Wi = malloc(sizeof(double) * (size_t)(H * nb * nb));
-    Vi = want ? malloc(sizeof(double) * (size_t)(H * nb * nb)) : NULL;
     gD = malloc(sizeof(double) * (size_t)(H * nb));
     cm = malloc(sizeof(double) * (size_t)(H * nl));
     lift = calloc((size_t)T, 4);
-    if (!X || !S || !Wi || (want && !Vi) || !gD || !cm || !lift) {
+    if (!X || !S || !Wi || !gD || !cm || !lift) {
         PyErr_NoMemory();
         goto done;
     }
@@ -256,13 +262,7 @@ static PyObject *cost_grad(PyObject *self, PyObject *args)
                     A[p * nb + q] = (p == q ? 1.0 : 0.0) - G[p * nb + q] * d[q];
             if (invert((int)nb, A, Wi + k * nb * nb) < 0)
                 goto singular;
-            if (want) {
-                for (Py_ssize_t p = 0; p < nb; p++)
-                    for (Py_ssize_t q = 0; q < nb; q++)
-                        A[p * nb + q] = (p == q ? 1.0 : 0.0) - G[q * nb + p] * d[q];
-                if (invert((int)nb, A, Vi + k * nb * nb) < 0)
-                    goto singular;
-            }
+
         }
     }
     /* forward */
@@ -374,9 +374,21 @@ static PyObject *cost_grad(PyObject *self, PyObject *args)
                 for (Py_ssize_t b = 0; b < nb; b++)
                     mu[b] += row[b] * lp;
             }
-            const double *V = Vi + k * nb * nb;
+            /* nu = (I - G^T D)^-1 mu = mu + G^T W^-T D mu  (push-through: (I - D G)^-1 = I + D W^-1 G) */
+            const double *W = Wi + k * nb * nb;
+            double t1[NB_MAX], t2[NB_MAX];
             for (Py_ssize_t b = 0; b < nb; b++) {
-                nu[b] = dot(V + b * nb, mu, nb);
+                t1[b] = cm[k * nl + b / 2] * mu[b];
+                t2[b] = 0.0;
+            }
+            for (Py_ssize_t p = 0; p < nb; p++)
+                for (Py_ssize_t b = 0; b < nb; b++)
+                    t2[b] += W[p * nb + b] * t1[p];
+            for (Py_ssize_t b = 0; b < nb; b++) {
+                double v = mu[b];
+                for (Py_ssize_t p = 0; p < nb; p++)
+                    v += G[p * nb + b] * t2[p];
+                nu[b] = v;
                 gD[k * nb + b] += S[i * nb + b] * nu[b];
                 dn[b] = cm[k * nl + b / 2] * nu[b];
             }
@@ -426,7 +438,6 @@ done:
     free(X);
     free(S);
     free(Wi);
-    free(Vi);
     free(gD);
     free(cm);
     free(lift);

@@ -17,7 +17,7 @@ Every control step t, for every vehicle:
    the applied damping, the terrain predicted then) and the mechanical part replaced by the new
    estimate.
 2. **Road ahead** (causal): the elevation under each tire held over the horizon, rate 0.
-   ``nmpc_preview`` (both axles): the rear tires run in the front tracks, ``z_r(t + s) =
+   ``nmpc_preview``: the rear tires run in the front tracks, ``z_r(t + s) =
    z_f(t + s - tau)``, ``tau = wheelbase / v``; over the first ``tau`` of the horizon the rear
    elevations are the filter's history of the front estimates (linear interpolation, rate the
    slope), held beyond.
@@ -52,7 +52,7 @@ from torsioride_env.terrain import kmh_to_ms
 from . import horizon as hz
 
 #: (horizon in control steps, L-BFGS-B iterations per control step) by suspended axle(s)
-SETTINGS = {"front": (60, 10), "rear": (60, 10), "both": (60, 10)}
+SETTINGS = {"front": (60, 15), "rear": (60, 15), "both": (60, 15)}
 #: weight of the travel penalty ((m/s^2)^2 per rad^2 beyond r_travel)
 W_TRAVEL = 1e4
 #: r_travel as a share of the end-stop clearance
@@ -75,8 +75,6 @@ class NMPC(Controller):
         self.H = int(horizon or H0)
         self.iterations = int(iterations or it0)
         self.preview = bool(preview)
-        if preview and cfg.axle != "both":
-            raise ValueError("nmpc_preview needs both axles suspended (the rear axle previews the front tracks)")
         self.track = cfg.obs_mode
         self.obs_mode = None
         self.kernel = kernel
