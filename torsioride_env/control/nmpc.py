@@ -137,17 +137,16 @@ class NMPC(Controller):
         mechanical state ``xm`` (N, nm) (module docstring, 1)."""
         N = xm.shape[0]
         hm = self.hm
-        zero = np.zeros((N, self.n_sub + 1, 8))
-        base = hz.advance(hm, self.x, zero, self.c_prev - self.lo)[:, :self.nm]
-        cols = []
-        x0 = np.zeros_like(self.x)
+        w = np.zeros((5, self.n_sub + 1, 8))
         for t in range(4):
-            w = np.zeros((N, self.n_sub + 1, 8))
-            w[:, :, t] = 1.0
-            cols.append(hz.advance(hm, x0, w, self.c_prev - self.lo)[:, :self.nm])
-        B = np.stack(cols, axis=2)  # (N, nm, 4)
-        r = xm - base
-        return np.stack([np.linalg.lstsq(B[i], r[i], rcond=None)[0] for i in range(N)])
+            w[1 + t, :, t] = 1.0
+        out = np.empty((N, 4))
+        for i in range(N):  # (row by row: a vehicle's result does not depend on the batch)
+            x = np.zeros((5, hm.ns))
+            x[0] = self.x[i]
+            y = hz.advance(hm, x, w, np.tile(self.c_prev[i] - self.lo, (5, 1)))[:, :self.nm]
+            out[i] = np.linalg.lstsq((y[1:]).T, xm[i] - y[0], rcond=None)[0]
+        return out
 
     def _road(self, z, i):
         """Terrain samples (T + 1, 8) over the horizon of vehicle i (held; preview on the rear)."""
@@ -201,7 +200,8 @@ class NMPC(Controller):
         else:  # the filter states advanced on the model over the last step
             wp = np.zeros((N, self.n_sub + 1, 8))
             wp[:, :, :4] = (self.z_prev if self.track == "sensors" else z)[:, None, :]
-            x = hz.advance(self.hm, self.x, wp, self.c_prev - self.lo)
+            x = np.concatenate([hz.advance(self.hm, self.x[i:i + 1], wp[i:i + 1], self.c_prev[i:i + 1] - self.lo)
+                                for i in range(N)])
         x[:, :self.nm] = xm
         if self.preview:
             zf = z[:, :2]
