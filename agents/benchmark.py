@@ -102,7 +102,7 @@ def run_controllers(names, env_kwargs: dict, seeds: list[int], policy=None, desi
                 res = run_episodes(ctrl, kw, seeds, record_seat=record_seat, venv=venv)
                 if record_schedules:
                     out["schedules"][name] = ctrl.schedule()
-            out.setdefault("compute", {})[name] = res["call_ms"]
+            out.setdefault("compute", {})[name] = (res["call_ms"], res.get("call_cpu_ms"))
             out["episodes"][name] = res["episodes"]
             out["described"][name] = ctrl.describe()
             out["controllers"][name] = ctrl
@@ -160,7 +160,8 @@ def _run_split(name, kw, seeds, design, record_schedules, workers) -> dict:
         res = [_split_worker((name, kw, [int(v) for v in parts[0]], design, record_schedules))]
         res += [f.result() for f in futs]
     out = {"episodes": [e for r in res for e in r["episodes"]],
-           "call_ms": np.concatenate([r["call_ms"] for r in res])}
+           "call_ms": np.concatenate([r["call_ms"] for r in res]),
+           "call_cpu_ms": np.concatenate([r["call_cpu_ms"] for r in res])}
     if record_schedules:
         out["schedule"] = np.concatenate([r["schedule"] for r in res], axis=0)
     return out
@@ -251,5 +252,5 @@ def controller_results(run: dict, agg: str = "rms", seed: int = STATS_SEED) -> d
         if n in run.get("compute", {}):
             from .evaluation import compute_stats
 
-            r["compute_ms"] = compute_stats(run["compute"][n])
+            r["compute_ms"] = compute_stats(*run["compute"][n])
     return results

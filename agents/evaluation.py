@@ -89,10 +89,11 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
         link_sq, link_max = np.zeros((n, len(links))), np.zeros((n, len(links)))
         steps = np.zeros(n)
         seat = [] if record_seat else None
-        call_ms = []  # per call: wall time of the controller / vehicles acted for (ms per vehicle-step)
+        call_ms, call_cpu = [], []  # per call: wall (CPU) time of the controller / vehicles acted for, ms
         while not done.all():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             act = controller(obs)
+            call_cpu.append((time.thread_time() - c0) * 1e3 / n)
             call_ms.append((time.perf_counter() - t0) * 1e3 / n)
             obs, rew, term, trunc, infos = venv.step(act)
             live = ~done
@@ -129,7 +130,7 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
         final[i]["travel_rms"] = float(np.sqrt(travel_sq[i] / st[i]))
         final[i]["travel_max"] = float(travel_max[i])
         final[i]["travel_axle"] = _per_axle(links, link_sq[i] / st[i], link_max[i], final[i].pop("stop_hits_link"))
-    out = {"episodes": final, "call_ms": np.asarray(call_ms)}
+    out = {"episodes": final, "call_ms": np.asarray(call_ms), "call_cpu_ms": np.asarray(call_cpu)}
     if record_seat and seat:
         # (n, T, k) per signal; equal-length episodes (the evaluation's); "seat" = the raw seat_acc
         out["signals"] = {k: np.stack([s[k] for s in seat], axis=1) for k in seat[0]}
@@ -137,14 +138,19 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
     return out
 
 
-def compute_stats(call_ms) -> dict | None:
+def compute_stats(call_ms, call_cpu_ms=None) -> dict | None:
     """``compute_ms`` of a controller: the wall time of one call divided by the vehicles it acted
-    for (ms per vehicle and control step, one process on one core), mean and 99th percentile over
-    the calls."""
+    for (ms per vehicle and control step, one process, one thread), mean and 99th percentile over
+    the calls; ``cpu_mean`` / ``cpu_p99``: the same with the thread's CPU time (what the call cost
+    the core it ran on, less sensitive to other processes sharing the cores)."""
     c = np.asarray(call_ms, float)
     if not c.size:
         return None
-    return {"mean": float(c.mean()), "p99": float(np.percentile(c, 99)), "calls": int(c.size)}
+    out = {"mean": float(c.mean()), "p99": float(np.percentile(c, 99)), "calls": int(c.size)}
+    if call_cpu_ms is not None and len(call_cpu_ms):
+        u = np.asarray(call_cpu_ms, float)
+        out.update(cpu_mean=float(u.mean()), cpu_p99=float(np.percentile(u, 99)))
+    return out
 
 
 def _per_axle(links, ms, peak, hits) -> dict:

@@ -165,19 +165,21 @@ def run_bound(env_kw: dict, seeds: list, per_terrain: dict, schedules: dict, max
 
 def yardstick_table(results: dict, tracks: dict, rng) -> tuple[str, dict]:
     """Table (text) and JSON block of every controller: mean A(8) [95 % CI], paired change against
-    passive [CI], gap closed [CI] (with a bound), and the MPC's paired changes against ``lqg`` and
-    ``clipped_lqr``."""
+    passive [CI], gap closed [CI] (with a bound), and the paired changes of ``mpc``, ``nmpc`` and
+    ``nmpc_preview`` against ``lqg`` and ``clipped_lqr`` (and of ``nmpc_preview`` against ``nmpc``)."""
     from . import stats
 
     per = {n: r.get("per_terrain", r.get("A8_per_episode")) for n, r in results.items()}
     has_bound = "bound" in per
     summ = stats.terrain_summary(per, rng, passive="passive", bound="bound" if has_bound else None, agg="rms")
     cmp_ = {}
-    if "mpc" in per:
-        for ref in ("lqg", "clipped_lqr"):
+    for name in ("mpc", "nmpc", "nmpc_preview"):
+        if name not in per:
+            continue
+        for ref in ("lqg", "clipped_lqr") + (("nmpc",) if name == "nmpc_preview" else ()):
             if ref in per:
-                ch = stats.paired_change(per["mpc"], per[ref], rng)
-                cmp_[f"mpc_vs_{ref}"] = {"mean": ch["mean"], "ci": ch["ci"]}
+                ch = stats.paired_change(per[name], per[ref], rng)
+                cmp_[f"{name}_vs_{ref}"] = {"mean": ch["mean"], "ci": ch["ci"]}
 
     def ci(v, f):
         return "n/a" if v is None else f"[{v[0]:{f}}, {v[1]:{f}}]"

@@ -3,7 +3,7 @@
    Optional: without this extension horizon.py runs the same recursion in numpy; both agree to
    rounding (tests).  Pure arithmetic on matrices built by horizon.py: no physics is defined here.
 
-   cost_grad(M, inp, x0, cmd, c0, prm, grad) -> (J, lift_steps)
+   cost_grad(M, inp, x0, cmd, c0, prm, grad[, Pt, qt]) -> (J, lift_steps)
 
    M: tuple of float64 buffers (C-contiguous) of the model (horizon.HorizonModel):
        Phi (ns, ns)   one internal step of dt; rows < nm (mechanical) read only columns < nm
@@ -34,6 +34,7 @@
        x_{i+1}  = Phi x_i + gw_i + Gl fl + GtB D_k s
    cost, at the control instants i = n_sub (k + 1):
        J = (1/H) sum_k [ sum_a wts_a (Cw_a x)^2 + w_travel sum_b max(0, |Rot_b x| - r_travel)^2 ]
+           + (1/H) (x_T' Pt x_T + qt' x_T)         (optional terminal cost, Pt (ns, ns) symmetric, qt (ns,))
    adjoint (lam = dJ/dx_{i+1}), per internal step backwards:
        mu = GtB^T lam,  nu = (I - G^T D_k)^-1 mu = mu + G^T W_k^-T D_k mu,  dJ/dD_k += s nu (elementwise)
        dJ/dx_i = Phi^T lam + R1^T (D_k nu) - Ctf^T diag(F < 0) (Gl^T lam + GlR^T D_k nu)
@@ -135,7 +136,7 @@ CLONES static void axpy4(double *restrict y, const double *restrict A, const dou
 }
 
 typedef struct {
-    Py_buffer b[13];
+    Py_buffer b[16];
     int n;
 } bufs;
 
@@ -165,16 +166,19 @@ static int get(bufs *B, PyObject *o, Py_ssize_t len, int writable, const char *w
 
 static PyObject *cost_grad(PyObject *self, PyObject *args)
 {
-    PyObject *oM, *oI, *ox0, *ocmd, *oc0, *oprm, *ograd;
-    if (!PyArg_ParseTuple(args, "O!O!OOOOO", &PyTuple_Type, &oM, &PyTuple_Type, &oI, &ox0, &ocmd, &oc0, &oprm, &ograd))
+    PyObject *oM, *oI, *ox0, *ocmd, *oc0, *oprm, *ograd, *oPt = NULL, *oqt = NULL;
+    if (!PyArg_ParseTuple(args, "O!O!OOOOO|OO", &PyTuple_Type, &oM, &PyTuple_Type, &oI, &ox0, &ocmd, &oc0, &oprm,
+                          &ograd, &oPt, &oqt))
         return NULL;
+    if (oPt == Py_None)
+        oPt = NULL;
     if (PyTuple_GET_SIZE(oM) != 13 || PyTuple_GET_SIZE(oI) != 3) {
         PyErr_SetString(PyExc_ValueError, "model: 13 arrays, inputs: 3 arrays");
         return NULL;
     }
     bufs MB = {.n = 0}, IB = {.n = 0}, VB = {.n = 0};
     PyObject *ret = NULL;
-    double *X = NULL, *S = NULL, *Wi = NULL, *gD = NULL, *cm = NULL;
+    double *X = NULL, *S = NULL, *Wi = NULL, *gD = NULL, *cm = NULL, *Px = NULL;
     char *lift = NULL;
     /* sizes from x0, G, cmd, R1 */
     if (get(&VB, ox0, -1, 0, "x0") < 0 || get(&VB, ocmd, -1, 0, "cmd") < 0 || get(&VB, oc0, -1, 0, "c0") < 0 ||
@@ -229,6 +233,16 @@ static PyObject *cost_grad(PyObject *self, PyObject *args)
         get(&IB, PyTuple_GET_ITEM(oI, 2), T * 4, 0, "Fw") < 0)
         goto done;
     const double *gw = IB.b[0].buf, *rw = IB.b[1].buf, *Fw = IB.b[2].buf;
+    const double *Pt = NULL, *qt = NULL;
+    if (oPt) {
+        if (!oqt || get(&VB, oPt, ns * ns, 0, "Pt") < 0 || get(&VB, oqt, ns, 0, "qt") < 0) {
+            if (!PyErr_Occurred())
+                PyErr_SetString(PyExc_ValueError, "Pt needs qt");
+            goto done;
+        }
+        Pt = VB.b[5].buf;
+        qt = VB.b[6].buf;
+    }
 
     X = malloc(sizeof(double) * (size_t)((T + 1) * ns));
     S = malloc(sizeof(double) * (size_t)(T * nb));
@@ -329,6 +343,20 @@ static PyObject *cost_grad(PyObject *self, PyObject *args)
                 }
         }
     }
+    if (Pt) { /* Px = Pt x_T (terminal cost) */
+        Px = malloc(sizeof(double) * (size_t)ns);
+        if (!Px) {
+            PyErr_NoMemory();
+            goto done;
+        }
+        const double *xT = X + T * ns;
+        double v = 0.0;
+        for (Py_ssize_t p = 0; p < ns; p++) {
+            Px[p] = dot(Pt + p * ns, xT, ns);
+            v += xT[p] * (Px[p] + qt[p]);
+        }
+        J += v;
+    }
     if (!isfinite(J)) {
         PyErr_SetString(PyExc_FloatingPointError, "horizon: non-finite state");
         goto done;
@@ -342,6 +370,9 @@ static PyObject *cost_grad(PyObject *self, PyObject *args)
         }
         double *ln = lam + ns;
         memset(lam, 0, sizeof(double) * (size_t)ns);
+        if (Px) /* d(x' Pt x + qt' x)/dx / H, Pt symmetric */
+            for (Py_ssize_t p = 0; p < ns; p++)
+                lam[p] = (2.0 * Px[p] + qt[p]) / (double)H;
         memset(gD, 0, sizeof(double) * (size_t)(H * nb));
         const double sc = 2.0 / (double)H;
         for (Py_ssize_t i = T - 1; i >= 0; i--) {
@@ -435,6 +466,7 @@ static PyObject *cost_grad(PyObject *self, PyObject *args)
 singular:
     PyErr_SetString(PyExc_FloatingPointError, "horizon: singular damper matrix");
 done:
+    free(Px);
     free(X);
     free(S);
     free(Wi);

@@ -23,6 +23,7 @@ dynamics, the start-of-step sample for the tire force).  Cost at the control ins
 ``i = n_sub (k + 1)``, k = 0 .. H-1:
 
     J = (1/H) sum_k [ sum_a wts_a (Cw_a x)^2 + w_travel sum_b max(0, |Rot_b x| - r_travel)^2 ]
+        + (1/H) (x_T' Pt x_T + qt' x_T)          (optional terminal cost of the state at the end)
 
 (``wts`` = 1.4^2, 1.4^2, 1 on the ISO-weighted seat accelerations x, y, z: the first term is the
 environment's a_v^2; the second an optional penalty on the bar rotations beyond ``r_travel`` rad).
@@ -166,23 +167,26 @@ def lag_end_state(cmd, c0, lag_end: float) -> np.ndarray:
 
 
 def cost_grad(m: HorizonModel, inp: tuple, x0, cmd, c0, ct_min, lag, n_sub: int, travel=(0.0, 0.0),
-              grad: bool = True, kernel: bool | None = None):
+              grad: bool = True, kernel: bool | None = None, terminal: tuple | None = None):
     """``(J, dJ/dcmd (H, nl) or None, lift_steps)`` of the commands ``cmd`` (H, nl), N m s/rad
     (module docstring); ``inp`` from :meth:`HorizonModel.inputs` for ``H n_sub`` internal steps;
-    ``x0`` the reduced state; ``lag`` = (lag_mean, lag_end); ``travel`` = (w_travel, r_travel)."""
+    ``x0`` the reduced state; ``lag`` = (lag_mean, lag_end); ``travel`` = (w_travel, r_travel);
+    ``terminal`` = (Pt (ns, ns) symmetric, qt (ns,)): the terminal cost (x_T' Pt x_T + qt' x_T) / H
+    of the state at the horizon's end, added to J."""
     cmd = _c(cmd)
     H, nl = cmd.shape
     if resolve_kernel(kernel, HAVE_KERNEL):
         prm = np.concatenate([[lag[0], lag[1], travel[0], travel[1], n_sub, 1.0 if grad else 0.0],
                               np.asarray(ct_min, float)])
         g = np.empty((H, nl))
-        J, nlift = _horizon.cost_grad(m.mats, tuple(_c(a) for a in inp), _c(x0), cmd, _c(c0), prm, g)
+        extra = () if terminal is None else (_c(terminal[0]), _c(terminal[1]))
+        J, nlift = _horizon.cost_grad(m.mats, tuple(_c(a) for a in inp), _c(x0), cmd, _c(c0), prm, g, *extra)
         return J, (g if grad else None), int(nlift)
     return _cost_grad_numpy(m, inp, np.asarray(x0, float), cmd, np.asarray(c0, float), np.asarray(ct_min, float),
-                            lag, int(n_sub), travel, grad)
+                            lag, int(n_sub), travel, grad, terminal)
 
 
-def _cost_grad_numpy(m, inp, x0, cmd, c0, ct_min, lag, n_sub, travel, grad):
+def _cost_grad_numpy(m, inp, x0, cmd, c0, ct_min, lag, n_sub, travel, grad, terminal=None):
     gw, rw, Fw = inp
     H, nl = cmd.shape
     nb, ns, nm = m.nb, m.ns, m.nm
@@ -222,6 +226,10 @@ def _cost_grad_numpy(m, inp, x0, cmd, c0, ct_min, lag, n_sub, travel, grad):
         rot = Xc[:, :nm] @ m.Rot.T
         e = np.maximum(np.abs(rot) - rt, 0.0)
         J += wt * float(np.sum(e * e))
+    if terminal is not None:
+        Pt, qt = terminal
+        xT = X[-1]
+        J += float(xT @ (Pt @ xT) + qt @ xT)
     if not np.isfinite(J):
         raise FloatingPointError("horizon: non-finite state")
     J /= H
@@ -233,7 +241,7 @@ def _cost_grad_numpy(m, inp, x0, cmd, c0, ct_min, lag, n_sub, travel, grad):
     Vinv = np.linalg.inv(eye[None] - m.G.T[None] * dB[:, None, :])
     PhiT = np.ascontiguousarray(m.Phi.T)
     gD = np.zeros((H, nb))
-    lam = np.zeros(ns)
+    lam = np.zeros(ns) if terminal is None else (2.0 * (terminal[0] @ X[-1]) + terminal[1]) / H
     for i in range(T - 1, -1, -1):
         k = i // n_sub
         if (i + 1) % n_sub == 0:

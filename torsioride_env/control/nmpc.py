@@ -19,8 +19,10 @@ Every control step t, for every vehicle:
 2. **Road ahead** (causal): the elevation under each tire held over the horizon, rate 0.
    ``nmpc_preview``: the rear tires run in the front tracks, ``z_r(t + s) =
    z_f(t + s - tau)``, ``tau = wheelbase / v``; over the first ``tau`` of the horizon the rear
-   elevations are the filter's history of the front estimates (linear interpolation, rate the
-   slope), held beyond.
+   elevations are the rear estimate now plus the change of the front estimate since the front
+   tire was where the rear one is, ``z_r(t) + zf_hat(t + s - tau) - zf_hat(t - tau)`` (the
+   filter's history, linear interpolation, rate the slope; the increment, since absolute
+   elevations are not observable and each tire's estimate carries its own offset), held beyond.
 3. **Plan.**  Minimise over the commanded damping ``cmd_k`` (k = 0 .. H-1) of every link in
    ``[Ct_min, Ct_max]`` the horizon cost of :mod:`torsioride_env.control.horizon` on the
    environment's exact discrete model (``DiscreteRide`` with Ct_min inside, ``n_sub`` internal
@@ -59,13 +61,27 @@ W_TRAVEL = 1e4
 TRAVEL_SHARE = 0.85
 
 
+#: weight of the terminal cost: the LQR value of the state at the horizon's end (0: none)
+W_TERMINAL = {"front": 0.0, "rear": 0.0, "both": 0.0}
+
+
+def _shaping_rate(cfg) -> float:
+    """The terrain shaping filter's rate a = 2 pi v n_min (1/s) of agents.observer."""
+    from torsioride_env import terrain
+
+    rough = cfg.roughness
+    spec = rough if isinstance(rough, terrain.TerrainSpec) else terrain.TerrainSpec.of(load_params(cfg.load), rough)
+    return 2 * np.pi * terrain.kmh_to_ms(cfg.speed_kmh) * spec.n_min
+
+
 class NMPC(Controller):
     """Causal semi-active MPC on the exact discrete model (module docstring)."""
 
     obs_mode = None  # any: the Kalman filter on "sensors", the observation on "state"
 
     def __init__(self, env, horizon: int | None = None, iterations: int | None = None, preview: bool = False,
-                 w_travel: float = W_TRAVEL, travel_share: float = TRAVEL_SHARE, kernel: bool | None = None):
+                 w_travel: float = W_TRAVEL, travel_share: float = TRAVEL_SHARE, kernel: bool | None = None,
+                 w_terminal: float | None = None):
         from agents.observer import KalmanState, OracleState
 
         u = env_config(env)
@@ -109,6 +125,18 @@ class NMPC(Controller):
             self.src = OracleState(env)
             # tire elevations held over a control step -> state: columns of the step's affine map
             self._zmap = None
+        self.w_terminal = float(W_TERMINAL[cfg.axle] if w_terminal is None else w_terminal)
+        self.terminal = None
+        if self.w_terminal > 0:
+            from agents.controllers import CLIPPED_LQR_RHO, comfort_lqr_terrain
+            from torsioride_env.simulate import ContinuousRide
+
+            cr = ContinuousRide.build(m)
+            P = comfort_lqr_terrain(cr, self.bars, CLIPPED_LQR_RHO[cfg.axle], _shaping_rate(cfg))[3]
+            nx = cr.A.shape[0]
+            idx = self.hm.idx
+            sc = self.w_terminal / self.h  # the LQR value (per s) in units of the stage cost (per control step)
+            self.terminal = (np.ascontiguousarray(sc * P[np.ix_(idx, idx)]), 2.0 * sc * P[idx, nx:nx + 4])
         if preview:
             self.tau = float(load_params(cfg.load).wheelbase) / kmh_to_ms(cfg.speed_kmh)
             self.D = int(np.ceil(self.tau / self.h)) + 2  # history length (control steps)
@@ -117,7 +145,7 @@ class NMPC(Controller):
     def describe(self):
         d = {"name": self.name, "obs_mode": self.track, "horizon_steps": self.H, "horizon_s": self.H * self.h,
              "iterations": self.iterations, "w_travel": self.travel[0], "r_travel_rad": self.travel[1],
-             "kernel": hz.resolve_kernel(self.kernel, hz.HAVE_KERNEL)}
+             "w_terminal": self.w_terminal, "kernel": hz.resolve_kernel(self.kernel, hz.HAVE_KERNEL)}
         if self.preview:
             d["preview_s"] = self.tau
         return d
@@ -158,8 +186,9 @@ class NMPC(Controller):
             ts = np.arange(T + 1) * dt - self.tau  # times of the rear samples in the front history (s, 0 = now)
             hist = self.zhist[:, i, :]  # (D, 2), newest (time 0) last
             th = (np.arange(self.D) - (self.D - 1)) * self.h
-            for j in range(2):
-                zr = np.interp(np.minimum(ts, 0.0), th, hist[:, j])
+            for j in range(2):  # the rear's estimate now plus the front track's change since it was there
+                zf = np.interp(np.minimum(ts, 0.0), th, hist[:, j])
+                zr = z[i, 2 + j] + (zf - zf[0])
                 w[:, 2 + j] = zr
                 rate = np.gradient(zr, dt)
                 rate[ts >= 0.0] = 0.0
@@ -172,9 +201,12 @@ class NMPC(Controller):
         span, lo = self.span, self.lo
         H, nl = self.H, self.nl
 
+        term = None if self.terminal is None else (self.terminal[0], self.terminal[1] @ w[-1, :4])
+
         def fun(uv):
             cmd = lo + uv.reshape(H, nl) * span
-            J, g, _ = hz.cost_grad(hm, inp, x0, cmd, a0, lo, self.lag, self.n_sub, self.travel, kernel=self.kernel)
+            J, g, _ = hz.cost_grad(hm, inp, x0, cmd, a0, lo, self.lag, self.n_sub, self.travel, kernel=self.kernel,
+                                   terminal=term)
             return J, (g * span).ravel()
 
         r = minimize(fun, u0.ravel(), jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * u0.size,
