@@ -62,7 +62,7 @@ TRAVEL_SHARE = 0.85
 
 
 #: weight of the terminal cost: the LQR value of the state at the horizon's end (0: none)
-W_TERMINAL = {"front": 0.0, "rear": 0.0, "both": 0.0}
+W_TERMINAL = {"front": 1.0, "rear": 0.3, "both": 0.0}
 
 
 def _shaping_rate(cfg) -> float:
