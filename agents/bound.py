@@ -471,7 +471,7 @@ def lag_adjoint(g: np.ndarray, lag_mean: float, lag_end: float) -> np.ndarray:
 #: iteration cap of the commanded-schedule search per start (evaluate.py's bound)
 COMMAND_MAXITER = 1000
 #: it stops once J fell by at most this share over its last 10 iterations (the convergence test)
-COMMAND_RTOL = 1e-4
+COMMAND_RTOL = 1e-3
 #: the last-10 relative change at or below which a start is reported ``converged``
 CONVERGED_RTOL = 1e-3
 #: L-BFGS-B's projected-gradient tolerance (max norm, J per unit of the scaled command)
