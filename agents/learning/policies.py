@@ -1,7 +1,7 @@
 """Trained agents as ordinary ``obs -> action`` controllers: SB3 run folders, model archives, the
 shipped agents (``pretrained``) and the ES linear policies.
 
-Run folder (written by ``train.py`` / :mod:`agents.experiment`; every file atomically)::
+Run folder (written by ``train.py`` / :mod:`agents.learning.experiment`; every file atomically)::
 
     config.json             exact configuration, hyperparameters, spaces, command line, versions
     progress.json           steps done, best validation return, replay-buffer record
@@ -15,7 +15,7 @@ Run folder (written by ``train.py`` / :mod:`agents.experiment`; every file atomi
 Loading never runs code from the folder: the model is rebuilt from config.json
 (:func:`build_model`) and only its weights are read from the archive (:func:`restore_weights`,
 ``load_from_zip_file(load_data=False)``, ``torch.load(weights_only=True)``); pickled files of the
-old format are refused unless ``trust_pickle`` (convert them: ``python -m agents.convert``).
+old format are refused unless ``trust_pickle`` (convert them: ``python -m agents.learning.convert``).
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ class ActionMap:
     """Agent output -> environment action for one environment (binds the residual's base law)."""
 
     def __init__(self, action_param: str, env, ct_range=DEFAULT_CT_RANGE, residual_span: float | None = None,
-                 design_env=None):  # design_env: the residual's base law is designed on it (agents.design)
+                 design_env=None):  # design_env: the residual's base law is designed on it (agents.evaluation.design)
         self.action_param = action_param or "affine"
         self.ct_range = tuple(ct_range)
         self.residual_span = RESIDUAL_SPAN if residual_span is None else float(residual_span)
@@ -191,7 +191,7 @@ class PolicyController(Controller):
 
     def check_env(self, env, design_env=None) -> None:
         """Raise AgentError if the policy's observation/action shapes do not match ``env``; a residual's
-        base law is designed on ``design_env`` (default ``env``; see agents.design)."""
+        base law is designed on ``design_env`` (default ``env``; see agents.evaluation.design)."""
         osp = getattr(env, "single_observation_space", None) or env.observation_space
         a_dim = env_action_dim(env)
         mo, ma = self.model.observation_space.shape, self.model.action_space.shape
@@ -252,7 +252,7 @@ def load_policy(path: str, axle: str, load: str, trust_pickle: bool = False) -> 
     folder or of its parent (``agents/pretrained/SHA256SUMS``) are verified before anything is read."""
 
     lin = linear_policy_file(path, axle, load)
-    if lin is not None:  # an evolution-strategies policy (agents/es.py): JSON only
+    if lin is not None:  # an evolution-strategies policy (agents/learning/es.py): JSON only
         zp, vn, cfg = lin, None, (lin.parent / "config.json" if (lin.parent / "config.json").is_file() else None)
     else:
         zp, vn, cfg = resolve_policy_path(path, axle, load)

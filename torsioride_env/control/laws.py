@@ -111,7 +111,7 @@ def crossover_frequency(model: rm.RideModel) -> float:
 class SemiActiveLaw(Controller):
     """Classic semi-active law on the full-state observation (see module docstring)."""
 
-    obs_mode = None  # any: the state source follows the track (agents.observer.state_source)
+    obs_mode = None  # any: the state source follows the track (torsioride_env.control.observer.state_source)
 
     def __init__(self, env, law: str):
 

@@ -55,7 +55,7 @@ def comfort_lqr_gain(cr, bars, rho: float) -> np.ndarray:
 def comfort_lqr_terrain(cr, bars, rho: float, a_c: float):
     """(A, Bu, G, P, K) of the LQR of :func:`comfort_lqr_gain` on the model augmented with the
     terrain elevations under the tires as states, z' = -a_c z + eta (the shaping filter of
-    agents.observer; G: where the white eta enters, [B_zdot; I]); P the CARE solution, K the gain
+    torsioride_env.control.observer; G: where the white eta enters, [B_zdot; I]); P the CARE solution, K the gain
     (len(bars) x (ns + 4)), u = -K [x, z]."""
     from scipy.linalg import solve_continuous_are
 
@@ -129,7 +129,7 @@ class ClippedLQR(Controller):
 
     def law(self, x, ff=0.0):
         """Clipped damping per link (N m s/rad) of the state x = [q, qd] (..., 2n) (with the
-        estimator: [q, qd, z]); ``ff``: extra requested bar torques (agents.preview's feedforward)."""
+        estimator: [q, qd, z]); ``ff``: extra requested bar torques (torsioride_env.control.preview's feedforward)."""
         n = self.model.n
         w = x[..., n:2 * n] @ self.Jt.T  # bar rates (..., nb)
         T = self.ct_nom * w - x @ self.K.T + ff  # requested bar torques

@@ -16,6 +16,7 @@ from torsioride_env.control.best_constant import best_constant
 from torsioride_env.control.laws import SemiActiveLaw, passive
 from torsioride_env.control.lqr import ClippedLQR
 from torsioride_env.control.mpc import SemiActiveMPC
+from torsioride_env.control.nmpc import NMPC as NonlinearMPC
 from torsioride_env.control.preview import PreviewLQG
 
 CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed", "clipped_lqr", "lqg")
@@ -23,7 +24,9 @@ CLASSIC = ("skyhook_onoff", "skyhook", "groundhook", "add", "mixed", "clipped_lq
 #: baselines with the wheelbase preview of the rear terrain (torsioride_env.control.preview)
 PREVIEW = ("preview_lqg",)
 
-BUILTIN = ("passive", "best_constant") + CLASSIC + ("mpc",) + PREVIEW
+#: causal long-horizon MPC on the exact discrete model (torsioride_env.control.nmpc)
+NMPC = ("nmpc", "nmpc_preview")
+BUILTIN = ("passive", "best_constant") + CLASSIC + ("mpc",) + PREVIEW + NMPC
 
 #: the evaluation tracks: the realistic sensor set (default) and the oracle full state
 TRACKS = ("sensors", "state")
@@ -44,6 +47,8 @@ def make_controller(name: str, env) -> Controller:
     if name == "mpc":
 
         return SemiActiveMPC(env)
+    if name in NMPC:
+        return NonlinearMPC(env, preview=name == "nmpc_preview")
     if name in CLASSIC:
         return SemiActiveLaw(env, name)
     raise ValueError(f"unknown controller {name!r}; choose from {', '.join(BUILTIN)} (or --policy)")
