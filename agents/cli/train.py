@@ -25,7 +25,7 @@ import sys
 
 from agents.learning.launch import check_numbers, check_writable, pinned, run_one, train_options
 from agents.learning.multirun import run_many
-from agents.runs.errors import AgentError
+from agents.runs.errors import AgentError, missing_tune_extra
 from agents.runs.files import Interrupted, RunFileError
 
 
@@ -84,6 +84,8 @@ def main(argv=None, prog: str = "torsioride-train") -> int:
 
     try:
         many = args.seeds is not None or args.trial_id is not None or bool(args.storage or args.study_name)
+        if (args.trial_id is not None or args.storage) and missing_tune_extra():
+            return fail(missing_tune_extra())
         if not many:  # (several seeds, a tuning trial: agents.learning.multirun)
             opts, err = train_options(args, argv)
             if err:

@@ -25,7 +25,7 @@ from agents.learning import tuning as T
 from agents.learning.recipes import HYPERPARAMS_DIR, load_hyperparams, split_hyperparams
 from agents.learning.search_space import grid, load_search_space
 from agents.learning.tuning import PRUNERS, SAMPLERS, TuneSettings, load_study, write_report
-from agents.runs.errors import AgentError
+from agents.runs.errors import AgentError, missing_tune_extra
 from agents.runs.files import Interrupted, RunFileError
 from torsioride_env.envs.config import AXLES
 from torsioride_env.params import LOADS
@@ -134,7 +134,7 @@ def main(argv=None, prog: str = "torsioride-tune") -> int:
         return code
 
     args = parse_args(argv, prog)
-    err = _check(args)
+    err = _check(args) or missing_tune_extra()
     if err:
         return fail(err)
 
