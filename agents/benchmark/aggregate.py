@@ -46,6 +46,7 @@ from agents.benchmark.suites import STATS_SEED, run_controllers
 from agents.evaluation import stats
 from agents.learning.policies import load_policy
 from agents.runs.files import read_json
+from agents.runs.provenance import result_meta
 
 
 def group_name(spec: str) -> tuple[str, str]:
@@ -178,6 +179,7 @@ def main_aggregate(args, names, base: dict, seeds: list[int], design, log) -> in
         res["config"] = {"axle": args.axle, "env_kwargs": base, "terrain_seeds": seeds, "episodes": len(seeds),
                          "design": design, "baseline": args.baseline, "wall_s": round(time.perf_counter() - t0, 1),
                          "score": "1 - A8 / A8_passive"}
+        res["meta"] = dict(getattr(args, "meta", None) or result_meta(None), wall_s=round(time.perf_counter() - t0, 1))
         Path(args.json).write_text(json.dumps(res, indent=2, default=float))
         print(f"wrote {args.json}")
     return 0

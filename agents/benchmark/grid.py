@@ -50,6 +50,7 @@ from pathlib import Path
 from agents.benchmark.suites import controller_results, policy_env_overrides, run_controllers
 from agents.evaluation import stats
 from agents.learning.policies import load_policy
+from agents.runs.provenance import result_meta
 from torsioride_env.envs.config import RideConfig
 
 CELL_KEYS = ("speed_kmh", "load", "roughness", "params_seed", "params_spread", "actuator_lag")
@@ -233,7 +234,8 @@ def main_grid(args, names, base: dict, seeds: list[int], design, log) -> int:
         config = {"axle": args.axle, "env_kwargs": base, "terrain_seeds": seeds, "episodes": len(seeds),
                   "design": design, "cells": cells, "wall_s": round(wall, 1), "jobs": args.jobs,
                   "policy": args.policy}
-        Path(args.json).write_text(json.dumps({"grid": grid, "config": config}, indent=2, default=float))
+        meta = dict(getattr(args, "meta", None) or result_meta(None), wall_s=round(wall, 1))
+        Path(args.json).write_text(json.dumps({"grid": grid, "config": config, "meta": meta}, indent=2, default=float))
         print(f"wrote {args.json}")
     sys.stdout.flush()
     return 0

@@ -20,6 +20,7 @@ import argparse
 import json
 import math
 import sys
+import time
 from pathlib import Path
 
 from agents.benchmark.aggregate import main_aggregate
@@ -32,6 +33,7 @@ from agents.evaluation.outputs import check_paths, write_requested
 from agents.learning.policies import load_policy
 from agents.runs.errors import AgentError
 from agents.runs.files import RunFileError
+from agents.runs.provenance import command_line, result_meta
 from torsioride_env import paper
 from torsioride_env.control.registry import BUILTIN
 from torsioride_env.envs.config import AXLES  # the environment's own lists
@@ -116,6 +118,7 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
     if "--paper" in argv:
         return int(paper.main(argv) or 0)
     args = parse_args(argv, prog)
+    args.meta = result_meta(command_line(prog, argv))  # the JSON files' ``meta``: commit and date at the start
     err = _check_args(args)
     if err:
         return fail(err)
@@ -151,6 +154,7 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
 
 def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
 
+    t0 = time.perf_counter()
     base = {"axle": args.axle, "load": args.load}
     if args.speed_kmh is not None:
         base["speed_kmh"] = args.speed_kmh
@@ -185,7 +189,9 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
           f"(seeds {seeds[0]}..{seeds[-1]}), track {track_label(args.obs)}")
     print(yardstick_report(results, tracks, config, args.obs, format_table))
     if args.json:
-        Path(args.json).write_text(json.dumps({"controllers": results, "config": config}, indent=2, default=float))
+        meta = dict(args.meta, wall_s=round(time.perf_counter() - t0, 1))
+        Path(args.json).write_text(json.dumps({"controllers": results, "config": config, "meta": meta}, indent=2,
+                                              default=float))
         print(f"wrote {args.json}")
     write_requested(args, {"episodes": run["episodes"], "meta": run["meta"], "signals": run["signals"]},
                     seeds, config, prog)
