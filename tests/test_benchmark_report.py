@@ -1,14 +1,19 @@
-"""The README benchmark table / figure tool (agents/benchmark/report.py) on a synthetic evaluate.py JSON."""
+"""The benchmark report (agents/benchmark/report.py): verdicts, intervals, the merge of result files
+by set-up and controller, and README.md's table and docs/benchmark.md equal to what the committed
+result files give."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from agents.benchmark import report as R
 from agents.benchmark.suites import controller_results
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _episode(seed, a8):
@@ -115,3 +120,76 @@ def test_agent_rows_over_seeds_and_terrains(tmp_path):
     with pytest.raises(ValueError, match="terrains"):
         R.attach_agents([R.load(f)], [R._load_agg(_synthetic_agg(tmp_path, per, bad))])
     assert R.main([str(f), "--agents", str(tmp_path / "missing.json")]) == 2
+
+
+def _file(path, per: dict, seeds=tuple(range(10000, 10016)), axle="both"):
+    run = {"episodes": {n: [_episode(s, float(v)) for s, v in zip(seeds, a)] for n, a in per.items()},
+           "described": {n: {"name": n} for n in per}, "obs_modes": {n: "sensors" for n in per}}
+    d = {"controllers": controller_results(run),
+         "config": {"axle": axle, "load": "unloaded", "speed_kmh": 5.0, "obs": "sensors", "seeds": list(seeds),
+                    "terrain_seeds": list(seeds)},
+         "meta": {"command": f"python evaluate.py --axle {axle}", "commit": "0123456789abcdef", "date": "2026-12-22",
+                  "hardware": "2-core AMD EPYC", "wall_s": 12.0}}
+    path.write_text(json.dumps(d))
+    return path
+
+
+def test_files_of_a_setup_merge_by_controller_name(tmp_path):
+    """A second file of the same set-up (its own passive, the bound and a new controller) joins the
+    first: the gap closed of the first file's controllers is computed against the second's bound,
+    the README table gains the new row, and a file whose passive differs is refused."""
+    rng = np.random.default_rng(3)
+    p = np.exp(rng.normal(0, 0.08, 16))
+    good, bound, nmpc = p * 0.9, p * 0.6, p * 0.85
+    _file(tmp_path / "both_sensors.json", {"passive": p, "good": good})
+    _file(tmp_path / "both_frontier.json", {"passive": p, "bound": bound, "nmpc": nmpc})
+    _file(tmp_path / "front_sensors.json", {"passive": p * 1.2, "good": p * 1.1}, axle="front")
+    setups = R.collect(sorted(tmp_path.glob("*.json")))
+    assert [s["key"][0] for s in setups] == ["both", "front"]
+    assert set(setups[0]["records"]) == {"passive", "good", "bound", "nmpc"} and len(setups[0]["files"]) == 2
+    rows = {r["name"]: r for r in R.setup_rows(setups[0])}
+    rms = lambda x: np.sqrt(np.mean(np.square(x)))  # noqa: E731
+    want = (rms(p) - rms(good)) / (rms(p) - rms(bound))
+    assert rows["good"]["gap"]["mean"] == pytest.approx(want, rel=1e-12)
+    assert [r["name"] for r in R.setup_rows(setups[0])] == ["passive", "nmpc", "good", "bound"]
+    assert list(rows)[-1] == "bound" and rows["good"]["change"]["mean"] == pytest.approx(-10.0, abs=1e-9)
+    table = R.readme_table(setups)
+    bound_line = next(ln for ln in table.splitlines() if ln.startswith("| `bound`"))
+    assert "-40.0" in bound_line.split("|")[2] and "not evaluated" in bound_line.split("|")[3]
+    assert any(ln.startswith("| `nmpc`") for ln in table.splitlines())
+    page = R.benchmark_page(setups)
+    assert "both_frontier.json" in page and "2-core AMD EPYC" in page and "`0123456789ab`" in page
+    _file(tmp_path / "both_zz.json", {"passive": p * 1.01})
+    with pytest.raises(ValueError, match="differs"):
+        R.collect(sorted(tmp_path.glob("*.json")))
+
+
+def test_pages_written_then_checked(tmp_path, monkeypatch):
+    """write_pages replaces only the marked block of the README and reports stale files with check."""
+    res = tmp_path / "results"
+    res.mkdir()
+    _file(res / "both_sensors.json", {"passive": np.linspace(1, 1.3, 16), "lqg": np.linspace(0.8, 1.0, 16)})
+    readme, page = tmp_path / "README.md", tmp_path / "docs" / "benchmark.md"
+    readme.write_text(f"# title\n\n{R.BEGIN}\nold\n{R.END}\n\nrest\n")
+    assert R.write_pages(res, readme, page, None, check=True) == [str(readme), str(page)]
+    R.write_pages(res, readme, page, None)
+    assert R.write_pages(res, readme, page, None, check=True) == []
+    text = readme.read_text()
+    assert text.startswith("# title\n") and text.endswith("rest\n") and "| `lqg` |" in text and "old" not in text
+    readme.write_text("no markers\n")
+    with pytest.raises(ValueError, match="markers"):
+        R.write_pages(res, readme, page, None)
+
+
+def test_readme_table_and_benchmark_page_are_generated_from_results():
+    """README.md's benchmark table and docs/benchmark.md are exactly what `python -m
+    agents.benchmark.report` writes from the committed result files in results/, each of which
+    records its command, commit, date and hardware."""
+    setups, table, page = R.generate(ROOT / "results")
+    readme = (ROOT / "README.md").read_text()
+    assert R.replace_block(readme, table) == readme, "README.md's table differs: run python -m agents.benchmark.report"
+    assert (ROOT / "docs" / "benchmark.md").read_text() == page, "docs/benchmark.md differs: run python -m agents.benchmark.report"
+    assert {s["key"][0] for s in setups} >= {"both", "front", "rear"}
+    for s in setups:
+        for f in s["files"]:
+            assert all(f["meta"].get(k) for k in ("command", "commit", "date", "hardware")), f["path"]
