@@ -119,6 +119,7 @@ def write_outputs(free: dict, data_dir: Path, report_path: Path, f_obj: float | 
                   write_files: bool = True) -> dict:
     if write_files:
         write_param_files(free, data_dir)
+    info = {k: v for k, v in (info or {}).items() if k != "history"}  # (the record: docs/notes/)
     rep, _ = build_report(free, f_obj, info)
     report_path.write_text(json.dumps(rep, indent=1))
     write_parameters_md(report_path.parent / "parameters.md", data_dir, rep)
@@ -166,9 +167,8 @@ def write_parameters_md(path: Path, data_dir: Path, rep: dict) -> None:
               f"{s.get('evaluations')} evaluations, {s.get('workers')} worker(s), wall time {s.get('wall_s', 0):.0f} s "
               f"({s.get('wall_s', 0) / 60:.1f} min), then local polish (least squares + Powell); objective "
               f"{rep['objective']:.4f} (:func:`torsioride_env.paper.objective.objective`).", ""]
-        if s.get("history"):
-            L += ["How the shipped set was reached (structural changes tried, best residuals, wall times):", ""]
-            L += [f"- {h}" for h in s["history"]] + [""]
+        L += ["How the shipped set was reached (the searches, their settings and wall times): "
+              "[the calibration record](notes/2026-12-16-calibration.md).", ""]
     L += ["Structural choices of this model: point-contact tires (the enveloping filter off), front and",
           "rear parameters untied (15 per axle, 14 free on the front axle: Cz_f is an estimate, not identifiable),",
           "payload = carried share on the sprung mass + load-dependent tire stiffness, free coherence exponent.", ""]
