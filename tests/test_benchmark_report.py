@@ -159,6 +159,12 @@ def test_files_of_a_setup_merge_by_controller_name(tmp_path):
     assert any(ln.startswith("| `nmpc`") for ln in table.splitlines())
     page = R.benchmark_page(setups)
     assert "both_frontier.json" in page and "2-core AMD EPYC" in page and "`0123456789ab`" in page
+    assert "compute ms" not in page  # no file records compute_ms
+    d = json.loads((tmp_path / "both_frontier.json").read_text())
+    d["controllers"]["nmpc"]["compute_ms"] = {"mean": 1.234, "p99": 5.678, "calls": 10}
+    (tmp_path / "both_frontier.json").write_text(json.dumps(d))
+    page = R.benchmark_page(R.collect(sorted(tmp_path.glob("*.json"))))
+    assert "compute ms per step" in page and "| 1.23 (p99 5.68) |" in page
     _file(tmp_path / "both_zz.json", {"passive": p * 1.01})
     with pytest.raises(ValueError, match="differs"):
         R.collect(sorted(tmp_path.glob("*.json")))

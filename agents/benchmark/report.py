@@ -306,6 +306,15 @@ def setup_rows(s: dict, versus: str = "lqg") -> list[dict]:
     return out
 
 
+def _ms(t) -> str:
+    """``compute_ms`` of a result file: a number, or ``{mean, p99, ...}`` (ms per vehicle and control step)."""
+    if t is None:
+        return ""
+    if isinstance(t, dict):
+        return f"{t['mean']:.3g}" + (f" (p99 {t['p99']:.3g})" if t.get("p99") is not None else "")
+    return f"{float(t):.3g}"
+
+
 def _pct(ch) -> str:
     return "" if ch is None else f"{ch['mean']:+.1f}{_ci(ch['ci'], '+.1f')}"
 
@@ -383,7 +392,7 @@ def benchmark_page(setups: list[dict]) -> str:
         rs = setup_rows(s)
         timed = any(r["compute_ms"] is not None for r in rs)
         head = ["controller", "track", "A(8) m/s² [95 % CI]", "vs passive % [paired 95 % CI]", "verdict",
-                "vs lqg % [paired 95 % CI]", "gap closed [95 % CI]"] + (["compute ms/step"] if timed else [])
+                "vs lqg % [paired 95 % CI]", "gap closed [95 % CI]"] + (["compute ms per step"] if timed else [])
         lines = [f"## {setup_title(s['key'])}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         names = {r["name"] for r in rs}
         for r in rs:
@@ -393,7 +402,7 @@ def benchmark_page(setups: list[dict]) -> str:
                      "" if v is None else f"{v['mean']:+.2f}{_ci(v['ci'], '+.2f')} {v['verdict']}",
                      "n/a" if g is None else f"{g['mean']:.2f}{_ci(g['ci'], '.2f')}"]
             if timed:
-                cells.append("" if r["compute_ms"] is None else f"{r['compute_ms']:.3g}")
+                cells.append(_ms(r["compute_ms"]))
             lines.append("| " + " | ".join(cells) + " |")
         if "bound" not in names:
             lines.append("| `bound` | non-causal | not evaluated |  |  |  |  |" + (" |" if timed else ""))
