@@ -37,7 +37,7 @@ plugins:
             separate_signature: true
 validation:
   nav:
-    omitted_files: warn
+    omitted_files: info
     not_found: warn
   links:
     not_found: warn
