@@ -226,6 +226,8 @@ ORDER = ("passive", "best_constant", "skyhook_onoff", "skyhook", "groundhook", "
 #: the README's rows (with the shipped agents, the rows named ``pretrained...``, before the bound)
 README_ROWS = ("passive", "best_constant", "mixed", "lqg", "preview_lqg", "mpc", "nmpc")
 AXLE_ORDER = ("both", "front", "rear")
+#: the law each track's table compares against (paired): the best classic law of the track
+VERSUS = {"sensors": "lqg", "state": "clipped_lqr"}
 
 
 def row_name(name: str, d: dict) -> str:
@@ -366,7 +368,8 @@ merged by set-up and controller name, and this page is written from them by
 `python -m agents.benchmark.report` (a test fails when it differs).  A(8): 4 h daily exposure
 (m/s²), the rms over the terrains, with its 95 % bootstrap interval; changes in % with the paired
 95 % interval (terrains resampled in pairs); a controller **beats** another only where that
-interval excludes 0 ("worse" above 0, else "tie").  Gap closed: the share of the passive -> bound
+interval excludes 0 ("worse" above 0, else "tie"); the last comparison is against the best classic
+law of the track (`lqg` on sensors, the oracle `clipped_lqr` on state).  Gap closed: the share of the passive -> bound
 gap, (A(8)_passive - A(8)) / (A(8)_passive - A(8)_bound) (n/a where the bound was not evaluated).
 How each number is computed: [Evaluation](evaluation.md).
 
@@ -389,10 +392,11 @@ def benchmark_page(setups: list[dict]) -> str:
     """docs/benchmark.md: per set-up the full table and the sources."""
     parts = [PAGE_HEAD.format(figure_note=figure_note(setups))]
     for s in setups:
-        rs = setup_rows(s)
+        versus = VERSUS.get(s["key"][3], "lqg")
+        rs = setup_rows(s, versus)
         timed = any(r["compute_ms"] is not None for r in rs)
         head = ["controller", "track", "A(8) m/s² [95 % CI]", "vs passive % [paired 95 % CI]", "verdict",
-                "vs lqg % [paired 95 % CI]", "gap closed [95 % CI]"] + (["compute ms per step"] if timed else [])
+                f"vs {versus} % [paired 95 % CI]", "gap closed [95 % CI]"] + (["compute ms per step"] if timed else [])
         lines = [f"## {setup_title(s['key'])}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         names = {r["name"] for r in rs}
         for r in rs:
