@@ -176,12 +176,13 @@ def test_pages_written_then_checked(tmp_path, monkeypatch):
     res.mkdir()
     _file(res / "both_sensors.json", {"passive": np.linspace(1, 1.3, 16), "lqg": np.linspace(0.8, 1.0, 16)})
     readme, page = tmp_path / "README.md", tmp_path / "docs" / "benchmark.md"
-    readme.write_text(f"# title\n\n{R.BEGIN}\nold\n{R.END}\n\nrest\n")
+    readme.write_text(f"# title\n{R.FIG_BEGIN}\nold figure\n{R.FIG_END}\n\n{R.BEGIN}\nold\n{R.END}\n\nrest\n")
     assert R.write_pages(res, readme, page, None, check=True) == [str(readme), str(page)]
     R.write_pages(res, readme, page, None)
     assert R.write_pages(res, readme, page, None, check=True) == []
     text = readme.read_text()
     assert text.startswith("# title\n") and text.endswith("rest\n") and "| `lqg` |" in text and "old" not in text
+    assert "docs/figures/benchmark.png" in text and "2-core AMD EPYC" in text
     readme.write_text("no markers\n")
     with pytest.raises(ValueError, match="markers"):
         R.write_pages(res, readme, page, None)
@@ -193,7 +194,7 @@ def test_readme_table_and_benchmark_page_are_generated_from_results():
     records its command, commit, date and hardware."""
     setups, table, page = R.generate(ROOT / "results")
     readme = (ROOT / "README.md").read_text()
-    assert R.replace_block(readme, table) == readme, "README.md's table differs: run python -m agents.benchmark.report"
+    assert R.readme_with(readme, setups, table) == readme, "README.md differs: run python -m agents.benchmark.report"
     assert (ROOT / "docs" / "benchmark.md").read_text() == page, "docs/benchmark.md differs: run python -m agents.benchmark.report"
     assert {s["key"][0] for s in setups} >= {"both", "front", "rear"}
     for s in setups:
