@@ -41,11 +41,12 @@ def _git(*args: str) -> str | None:
 @lru_cache(maxsize=1)
 def git_revision() -> str | None:
     """``git rev-parse HEAD`` of the checkout this code runs from, ``+dirty`` appended when tracked
-    files differ from it; None outside a git checkout (an installed wheel) or without git."""
+    files differ from it (the result files of ``results/`` excepted: outputs, not code); None outside
+    a git checkout (an installed wheel) or without git."""
     rev = _git("rev-parse", "HEAD")
     if not rev:
         return None
-    dirty = _git("status", "--porcelain", "--untracked-files=no")
+    dirty = _git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)results")
     return rev + ("+dirty" if dirty else "")
 
 
