@@ -260,8 +260,8 @@ def _order(name: str) -> tuple:
 
 
 def collect(paths) -> list[dict]:
-    """The set-ups of the result files ``paths``, merged: ``[{"key", "files", "records"}]`` in the
-    order of :data:`AXLE_ORDER`; ``files`` the source of each file (path, meta, its controllers),
+    """The set-ups of the result files ``paths``, merged: ``[{"key", "files", "records"}]``, the
+    sensors track first, then by load, speed and :data:`AXLE_ORDER`; ``files`` the source of each file (path, meta, its controllers),
     ``records`` {name: the JSON block of the controller}.  Aggregate files (``groups``) are skipped.
     ValueError when two files of a set-up disagree on a controller's per-terrain A(8)."""
     setups: dict[tuple, dict] = {}
@@ -285,8 +285,9 @@ def collect(paths) -> list[dict]:
                 s["records"][name] = r
             elif not np.allclose(old["per_terrain"], r["per_terrain"], rtol=1e-9, atol=0):
                 raise ValueError(f"{path}: {name!r} of {setup_title(key)} differs from an earlier file's")
-    return sorted(setups.values(), key=lambda s: (AXLE_ORDER.index(s["key"][0]) if s["key"][0] in AXLE_ORDER
-                                                  else len(AXLE_ORDER), s["key"][1:]))
+    return sorted(setups.values(), key=lambda s: (s["key"][3] != "sensors", s["key"][3], s["key"][1], s["key"][2],
+                                                  AXLE_ORDER.index(s["key"][0]) if s["key"][0] in AXLE_ORDER
+                                                  else len(AXLE_ORDER), s["key"][4]))
 
 
 def setup_rows(s: dict, versus: str = "lqg") -> list[dict]:
