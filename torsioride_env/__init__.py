@@ -18,7 +18,7 @@ obs_mode="state")``); ``TorsioRide-v0`` is kept for code that assembles a task f
 No ``max_episode_steps``: the environment truncates itself at ``episode_s`` (30 s = 3000 steps).
 A new version of an id (``-v1``) will mark any change of a task's definition."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: the benchmark tasks: id -> the keyword arguments registered with it
 TASKS = {
