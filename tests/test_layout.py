@@ -19,9 +19,9 @@ LAYERS = (
     ("torsioride_env.control",),
     ("torsioride_env.wrappers", "torsioride_env.twin", "torsioride_env.sb3"),
     ("agents.runs",),
-    ("agents.evaluation.episodes",),
+    ("agents.evaluation",),
     ("agents.learning",),
-    ("agents.benchmark.suites",),
+    ("agents.benchmark",),
     ("agents.cli",),
 )
 
@@ -180,6 +180,6 @@ def test_no_function_local_import_of_a_project_module():
     assert local == []
 
 
-@pytest.mark.parametrize("shim", ["torsioride_env/sb3.py", "torsioride_env/calibrate.py", "torsioride_env/control/registry.py", "agents/learning/sb3.py"])
+@pytest.mark.parametrize("shim", ["agents/vec.py", "torsioride_env/calibrate.py", "agents/controllers.py", "agents/sb3.py"])
 def test_no_compatibility_shims(shim):
     assert not (ROOT / shim).exists()
