@@ -1,4 +1,4 @@
-"""The sensors of the ``sensors`` observation track: noise, bias and delay (issue 12, §1).
+"""The sensors of the ``sensors`` observation track: noise, bias and delay.
 
 Units: SI (m/s^2, rad/s, rad); the env's observation holds each value divided by its fixed
 scale (``obs_scale``).  The ``state`` track is the *oracle*: exact and undelayed, none of this
@@ -28,7 +28,7 @@ control instant; at reset the delay line is filled with the reset measurement). 
 actuator model give) are exact.  Observation = clip(scaled delayed value + (bias + noise) / scale,
 -10, 10).
 
-Preview (``preview=True``, axle ``both``; issue 13).  The rear axle meets the front axle's track
+Preview (``preview=True``, axle ``both``).  The rear axle meets the front axle's track
 ``tau = wheelbase / v`` later (2.45 s at 5 km/h with the 3.4 m wheelbase).  :class:`PreviewLine`
 keeps the history of the front axle's measured entries (``axle_acc``, ``bar_rot``, ``bar_rate`` of
 links 1 and 2, exactly as the observation gave them: noisy, biased, delayed) and appends, after
@@ -41,9 +41,10 @@ after ``d_k`` steps of the episode.
 
 ``sensor_noise`` and ``sensor_bias`` multiply the noise and the bias rms (0: none); all randomness
 comes from the vehicle's seeded Generator (``reset(seed=...)``: the terrain first, then the bias,
-then the noise, in blocks of NOISE_BLOCK control steps).  The same Python arithmetic runs after
-the numpy and the compiled observation, so both paths and the single and vector environments
-agree as their clean observations do.
+then the noise, in blocks of NOISE_BLOCK control steps drawn ahead: :class:`SensorLine`).  The
+corruption runs after the observation is built, for the whole batch in one call (the compiled
+kernel's ``sense``, or numpy: the same float32 operations in the same order), so both paths and
+the single and vector environments agree as their clean observations do.
 """
 
 from __future__ import annotations
