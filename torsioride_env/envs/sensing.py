@@ -151,11 +151,14 @@ class SensorLine:
 
     def _refill(self, rows) -> None:
         """A new noise block for every row of ``rows`` whose block is used up."""
-        d = self._draw
-        for r in rows[self.pos[rows] >= NOISE_BLOCK].tolist():
-            self.rngs[r].standard_normal(out=d)
-            self.buf[:, r] = d
-            self.pos[r] = 0
+        due = rows[self.pos[rows] >= NOISE_BLOCK]
+        if not len(due):
+            return
+        d, buf, rngs = self._draw, self.buf, self.rngs
+        for r in due.tolist():
+            rngs[r].standard_normal(out=d)
+            buf[:, r] = d
+        self.pos[due] = 0
 
     def _step_all(self, obs: np.ndarray) -> None:
         if self.has_noise and self._left <= 0:  # some row may have used up its block: refill, recount
