@@ -41,9 +41,10 @@ after ``d_k`` steps of the episode.
 
 ``sensor_noise`` and ``sensor_bias`` multiply the noise and the bias rms (0: none); all randomness
 comes from the vehicle's seeded Generator (``reset(seed=...)``: the terrain first, then the bias,
-then the noise, in blocks of NOISE_BLOCK control steps).  The same Python arithmetic runs after
-the numpy and the compiled observation, so both paths and the single and vector environments
-agree as their clean observations do.
+then the noise, in blocks of NOISE_BLOCK control steps drawn ahead: :class:`SensorLine`).  The
+corruption runs after the observation is built, for the whole batch in one call (the compiled
+kernel's ``sense``, or numpy: the same float32 operations in the same order), so both paths and
+the single and vector environments agree as their clean observations do.
 """
 
 from __future__ import annotations
@@ -153,11 +154,14 @@ class SensorLine:
 
     def _refill(self, rows) -> None:
         """A new noise block for every row of ``rows`` whose block is used up."""
-        d = self._draw
-        for r in rows[self.pos[rows] >= NOISE_BLOCK].tolist():
-            self.rngs[r].standard_normal(out=d)
-            self.buf[:, r] = d
-            self.pos[r] = 0
+        due = rows[self.pos[rows] >= NOISE_BLOCK]
+        if not len(due):
+            return
+        d, buf, rngs = self._draw, self.buf, self.rngs
+        for r in due.tolist():
+            rngs[r].standard_normal(out=d)
+            buf[:, r] = d
+        self.pos[due] = 0
 
     def _step_all(self, obs: np.ndarray) -> None:
         if self.has_noise and self._left <= 0:  # some row may have used up its block: refill, recount
