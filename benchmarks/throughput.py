@@ -33,7 +33,6 @@ import json
 import platform
 import time
 
-import numpy as np
 import gymnasium as gym
 
 import torsioride_env  # noqa: F401  (registers TorsioRide-v0)

@@ -12,8 +12,8 @@ Units: A(8) in m/s^2 (4 h exposure), changes in %, gap closed as a fraction, tim
   the realised commands of the best causal controller of this evaluation on that terrain and from
   the constant command of ``best_constant`` (the constant damping with the lowest
   frequency-domain A(8); it reaches far deeper optima than the nominal, passive, command); each
-  start stops on an iteration count or a convergence test (never on time), so the bound is the
-  same on any machine load;
+  start stops on an iteration count or a convergence test (never on time), so the bound does
+  not depend on how fast the machine runs;
   terrains are solved in parallel processes (``workers``).  The reported A(8) is the schedule
   replayed through the environment.  The descent is monotone on the model, which is the env's to
   rounding, so the bound is below every causal controller on every terrain; should the replay of

@@ -9,12 +9,17 @@ as :mod:`torsioride_env.simulate` (states m, rad, m/s, rad/s; torques N m; force
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..simulate import DiscreteRide
 from .linalg import solve as _solve
+
+if TYPE_CHECKING:  # annotations only
+    from .state import BatchState
 
 #: control steps per product of the passive pre-roll
 PREROLL_BLOCK = 10
