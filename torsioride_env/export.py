@@ -29,11 +29,13 @@ same for D), which :func:`frequency_response` evaluates and which equals
 from __future__ import annotations
 
 import argparse
+import io
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from .files import atomic_write, check_writable, write_all
 from .model import COORDS, SEAT_OUTPUTS, WHEELS, RideModel, assemble
 from .params import LOADS, load_params
 from .simulate import ContinuousRide
@@ -66,17 +68,20 @@ def frequency_response(arrays: dict[str, np.ndarray], f_hz) -> np.ndarray:
 
 
 def write(arrays: dict[str, np.ndarray], path: str | Path, meta: dict[str, str]) -> Path:
-    """Write ``arrays`` (and the strings of ``meta``) to ``path`` (.mat or .npz by its suffix)."""
+    """Write ``arrays`` (and the strings of ``meta``) to ``path`` (.mat or .npz by its suffix),
+    atomically (:func:`torsioride_env.files.atomic_write`: the file is complete or absent)."""
     path = Path(path)
     out = dict(arrays, **{k: np.array(v, dtype=object) for k, v in meta.items()})
+    buf = io.BytesIO()
     if path.suffix == ".mat":
         from scipy.io import savemat
 
-        savemat(path, out, do_compression=True, oned_as="column")
+        savemat(buf, out, do_compression=True, oned_as="column")
     elif path.suffix == ".npz":
-        np.savez(path, **{k: (v.astype(str) if v.dtype == object else v) for k, v in out.items()})
+        np.savez(buf, **{k: (v.astype(str) if v.dtype == object else v) for k, v in out.items()})
     else:
         raise ValueError(f"unknown file type {path.suffix!r} for {path} (use .mat or .npz)")
+    atomic_write(path, buf.getvalue())
     return path
 
 
@@ -92,19 +97,22 @@ def main(argv=None) -> int:
     for p, suffix in ((args.mat, ".mat"), (args.npz, ".npz")):
         if p and Path(p).suffix != suffix:
             ap.error(f"the file given for --{suffix[1:]} must end in {suffix}, got {p!r}")
+    for p in (args.mat, args.npz):
+        err = p and check_writable(p, f"--{Path(p).suffix[1:]}")
+        if err:
+            ap.error(err)
     arrays = linear_model(assemble(load_params(args.load), args.axle))
     meta = {"axle": args.axle, "load": args.load, "units": "SI; angles rad; see torsioride_env.export"}
-    for p in (args.mat, args.npz):
-        if p:
-            try:
-                write(arrays, p, meta)
-            except OSError as e:
-                print(f"error: cannot write {p}: {e.strerror or e}", file=sys.stderr)
-                return 2
-            n = arrays["A"].shape[0]
-            print(f"wrote {p}: {n} states, {len(INPUT_NAMES)} inputs, {len(SEAT_OUTPUTS)} outputs "
-                  f"({args.axle} axle(s) suspended, {args.load})")
-    return 0
+    n = arrays["A"].shape[0]
+
+    def one(p):
+        write(arrays, p, meta)
+        print(f"wrote {p}: {n} states, {len(INPUT_NAMES)} inputs, {len(SEAT_OUTPUTS)} outputs "
+              f"({args.axle} axle(s) suspended, {args.load})")
+
+    errors = write_all([(p, lambda p=p: one(p)) for p in (args.mat, args.npz) if p],
+                       log=lambda m: print(f"error: {m}", file=sys.stderr))
+    return 2 if errors else 0
 
 
 if __name__ == "__main__":

@@ -51,7 +51,7 @@ from torsioride_env.envs import TorsioRideEnv
 
 from .envs._common import RideFace, row_seeds
 from .envs.config import RideConfig
-from .envs.torsioride import check_action
+from .envs.torsioride import as_action, check_options
 from .params import LOADS
 
 #: training terrains are drawn below this seed (the validation and evaluation terrains are 10 000 + k, 20 000 + k)
@@ -203,7 +203,7 @@ class RandomizedVectorEnv(RideFace, VectorEnv):
     def reset(self, *, seed=None, options=None):
         N = self.num_envs
         seeds = row_seeds(seed, N)
-        mask = None if options is None else options.get("reset_mask")
+        mask = check_options(options, ("reset_mask",)).get("reset_mask")
         rows = range(N) if mask is None else np.nonzero(np.asarray(mask, dtype=bool))[0]
         if mask is not None and (np.asarray(mask).shape != (N,) or not len(rows)):
             raise ValueError("options['reset_mask'] must be a bool array of shape (num_envs,) with a True")
@@ -221,8 +221,7 @@ class RandomizedVectorEnv(RideFace, VectorEnv):
         if not self._started:
             raise RuntimeError("call reset() before step()")
         N = self.num_envs
-        actions = np.asarray(actions, dtype=np.float32).reshape((N,) + self.single_action_space.shape)
-        check_action(actions)
+        actions = as_action(actions, N, int(np.prod(self.single_action_space.shape)))
         reward = np.zeros(N)
         terminated = np.zeros(N, dtype=bool)
         truncated = np.zeros(N, dtype=bool)

@@ -155,30 +155,83 @@ def _reset_law(law) -> None:
         reset()
 
 
+# ---------------------------------------------------------------- the map object
+ACTION_KINDS = ("affine", "log_ratio", "residual")
+
+
+class ActionMap:
+    """Agent output ``u`` in [-1, 1] -> environment action, one object for training (the wrappers
+    below hold one) and for evaluating a trained policy (``agents.learning.policies``).
+
+    ``kind``: ``"affine"`` (u is the environment's action, clipped), ``"log_ratio"``
+    (:func:`log_ratio_action`) or ``"residual"`` (:func:`residual_action` over ``base``, a law
+    ``obs -> env action`` already resolved, e.g. by :func:`resolve_base`; authority ``span``);
+    ``ct_range``: the environment's damping-ratio range.  For a residual, :meth:`observe` computes
+    the base action once per observation (when it arrives); :meth:`action` maps ``u`` over it and
+    tells the law the action really sent (``law.applied``, optional), any number of times."""
+
+    def __init__(self, kind: str, ct_range, base=None, span: float = RESIDUAL_SPAN):
+        if kind not in ACTION_KINDS:
+            raise ValueError(f"unknown action map {kind!r}; choose from {', '.join(ACTION_KINDS)}")
+        if (kind == "residual") != (base is not None) or (base is not None and not callable(base)):
+            raise TypeError("a residual map needs a callable base law, the other maps none")
+        self.kind = kind
+        self.ct_range = tuple(float(v) for v in ct_range)
+        self.span = _check_span(span)
+        self.base = base
+        self.base_action = None  # the law's action(s) on the latest observation(s)
+
+    def reset(self) -> None:
+        """The base law's ``reset()`` (laws with memory) at an episode start."""
+        if self.base is not None:
+            _reset_law(self.base)
+
+    def observe(self, obs):
+        """The base law's action on this observation (kept for :meth:`action`); None without a law."""
+        if self.base is None:
+            return None
+        self.base_action = np.asarray(self.base(obs), np.float32)
+        return self.base_action
+
+    def action(self, u):
+        """The environment action of agent output ``u`` (float32, clipped to [-1, 1])."""
+        if self.kind == "affine":
+            return np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0).astype(np.float32)
+        if self.kind == "log_ratio":
+            return log_ratio_action(u, self.ct_range)
+        if self.base_action is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        a = residual_action(u, self.base_action, self.ct_range, self.span)
+        _tell_law(self.base, a)  # idempotent: the law's last command is replaced, not appended
+        return a
+
+
 # ---------------------------------------------------------------- single environment
 class _Residual:
     """What :class:`ResidualAction` and :class:`VectorResidualAction` share: the base law, the
-    authority, and the base action computed once per observation (appended with ``observe_base``)."""
+    authority, and the base action computed once per observation (appended with ``observe_base``),
+    all in one :class:`ActionMap` (``self.map``)."""
 
     def _setup(self, env, base, span, observe_base) -> None:
         self.ct_range = _ct_range(env)
         self.span = _check_span(span)
         self.base_spec = base if isinstance(base, str) else getattr(base, "name", repr(base))
         self.base = resolve_base(base, env)
+        self.map = ActionMap("residual", self.ct_range, self.base, self.span)
         self.observe_base = bool(observe_base)
-        self.base_action = None  # the law's action(s) on the latest observation(s)
+
+    @property
+    def base_action(self):
+        """The law's action(s) on the latest observation(s) (None before the first reset)."""
+        return self.map.base_action
 
     @blas_limited
     def _observe(self, obs):
-        self.base_action = np.asarray(self.base(obs), np.float32)
-        return np.concatenate([obs, self.base_action], axis=-1).astype(np.float32) if self.observe_base else obs
+        base_action = self.map.observe(obs)
+        return np.concatenate([obs, base_action], axis=-1).astype(np.float32) if self.observe_base else obs
 
     def _residual(self, u):
-        if self.base_action is None:
-            raise gym.error.ResetNeeded("call reset() before step()")
-        a = residual_action(u, self.base_action, self.ct_range, self.span)
-        _tell_law(self.base, a)  # idempotent: the law's last command is replaced, not appended
-        return a
+        return self.map.action(u)
 
 
 class LogRatioAction(gym.ActionWrapper):
@@ -187,9 +240,10 @@ class LogRatioAction(gym.ActionWrapper):
     def __init__(self, env: gym.Env):
         super().__init__(env)
         self.ct_range = _ct_range(env)
+        self.map = ActionMap("log_ratio", self.ct_range)
 
     def action(self, action):
-        return log_ratio_action(action, self.ct_range)
+        return self.map.action(action)
 
 
 class ResidualAction(_Residual, gym.ActionWrapper):
@@ -225,9 +279,10 @@ class VectorLogRatioAction(VectorActionWrapper):
     def __init__(self, env):
         super().__init__(env)
         self.ct_range = _ct_range(env)
+        self.map = ActionMap("log_ratio", self.ct_range)
 
     def actions(self, actions):
-        return log_ratio_action(actions, self.ct_range)
+        return self.map.action(actions)
 
 
 class VectorResidualAction(_Residual, VectorActionWrapper):

@@ -50,6 +50,9 @@ from pathlib import Path
 from agents.benchmark.suites import controller_results, policy_env_overrides, run_controllers
 from agents.evaluation import stats
 from agents.learning.policies import load_policy
+from agents.runs.files import MAX_JSON_BYTES, RunFileError
+from agents.runs.yamlfile import load_yaml
+from torsioride_env.checks import short, short_text
 from torsioride_env.envs.config import RideConfig
 
 CELL_KEYS = ("speed_kmh", "load", "roughness", "params_seed", "params_spread", "actuator_lag")
@@ -82,15 +85,15 @@ def full_cells() -> list[dict]:
 def check_cell(cell) -> dict:
     """A validated cell (``lag_ms`` turned into ``actuator_lag`` in s); ValueError on a bad one."""
     if not isinstance(cell, dict) or not cell:
-        raise ValueError(f"a grid cell must be a non-empty mapping of {', '.join(CELL_KEYS)}, got {cell!r}")
+        raise ValueError(f"a grid cell must be a non-empty mapping of {', '.join(CELL_KEYS)}, got {short(cell)}")
     c = dict(cell)
     if "lag_ms" in c:
         if "actuator_lag" in c:
-            raise ValueError(f"grid cell {cell!r}: give lag_ms or actuator_lag, not both")
+            raise ValueError(f"grid cell {short(cell)}: give lag_ms or actuator_lag, not both")
         c["actuator_lag"] = float(c.pop("lag_ms")) / 1000.0
     bad = set(c) - set(CELL_KEYS)
     if bad:
-        raise ValueError(f"grid cell {cell!r}: unknown keys {sorted(bad)}; allowed: {', '.join(CELL_KEYS)}, lag_ms")
+        raise ValueError(f"grid cell {short(cell)}: unknown keys {short(sorted(map(str, bad)))}; allowed: {', '.join(CELL_KEYS)}, lag_ms")
 
     RideConfig(**c)  # the environment's own validation (ranges, load names, seeds)
     return c
@@ -105,19 +108,19 @@ def read_cells(spec: str) -> list[dict]:
     else:
         path = Path(spec)
         if not path.is_file():
-            raise ValueError(f"grid file {spec!r} not found (or give no FILE for the default cells, 'full' for all)")
-        text = path.read_text()
-        if path.suffix.lower() == ".json":
-            cells = json.loads(text)
-        else:
-            import yaml
-
-            cells = yaml.safe_load(text)
+            raise ValueError(f"grid file {short(spec)} not found (or give no FILE for the default cells, 'full' for all)")
+        try:
+            cells = load_yaml(path, MAX_JSON_BYTES, "grid file", json_too=True)
+        except RunFileError as e:
+            raise ValueError(str(e)) from None
         if isinstance(cells, dict) and "cells" in cells:
             cells = cells["cells"]
         if not isinstance(cells, list) or not cells:
-            raise ValueError(f"grid file {spec!r} must hold a non-empty list of cells")
-    return [check_cell(c) for c in cells]
+            raise ValueError(f"grid file {short(spec)} must hold a non-empty list of cells")
+    try:
+        return [check_cell(c) for c in cells]
+    except TypeError as e:  # a value of the wrong kind (a list for a number...)
+        raise ValueError(f"grid file {short(spec)}: {short_text(e)}") from None
 
 
 def _cell_worker(args):

@@ -23,10 +23,11 @@ from pathlib import Path
 
 from agents.learning import tuning as T
 from agents.learning.recipes import HYPERPARAMS_DIR, load_hyperparams, split_hyperparams
-from agents.learning.search_space import grid, load_search_space
+from agents.learning.search_space import check_against, grid, load_search_space
 from agents.learning.tuning import PRUNERS, SAMPLERS, TuneSettings, load_study, write_report
 from agents.runs.errors import AgentError
 from agents.runs.files import Interrupted, RunFileError
+from torsioride_env.checks import number_option
 from torsioride_env.envs.config import AXLES
 from torsioride_env.params import LOADS
 
@@ -60,24 +61,29 @@ def parse_args(argv, prog: str):
     a("--runs-dir", default=None, help="trial run folders (default runs/tune/STUDY)")
     a("--max-retry", type=int, default=2, help="times a pre-empted or stale trial is queued again (default 2)")
     a("--heartbeat", type=int, default=60, help="RDB storage: heartbeat interval in s (stale after 2x; default 60)")
+    a("--max-failures", type=int, default=T.MAX_FAILURES,
+      help=f"a worker stops after this many failed trials in a row (default {T.MAX_FAILURES})")
+    a("--fail-stale", type=float, default=None, metavar="SECONDS",
+      help="at start, mark trials RUNNING for longer than SECONDS failed and queue them again (their workers "
+           "are gone; a journal file has no heartbeat)")
     a("--threads", type=int, default=1, help="torch threads (default 1); BLAS: 1")
     return p.parse_args(argv)
 
 
 def _check(args) -> str | None:
-    for name, v in (("--n-trials", args.n_trials), ("--n-envs", args.n_envs), ("--eval-freq", args.eval_freq),
-                    ("--eval-episodes", args.eval_episodes), ("--threads", args.threads), ("--heartbeat", args.heartbeat)):
-        if v is not None and v < 1:
-            return f"{name} must be >= 1, got {v}"
-    for name, v in (("--n-startup-trials", args.n_startup_trials), ("--max-retry", args.max_retry),
-                    ("--pruner-warmup", args.pruner_warmup)):
-        if v is not None and not v >= 0:
-            return f"{name} must be >= 0, got {v}"
-    if args.timesteps is not None and not (math.isfinite(args.timesteps) and 1 <= args.timesteps < 2**53):
-        return f"--timesteps must be a finite number >= 1, got {args.timesteps}"
-    for name, v in (("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)):
-        if v is not None and not (math.isfinite(v) and v > 0):
-            return f"{name} must be a finite number > 0, got {v}"
+    checks = [number_option(v, name, 1) for name, v in (
+        ("--n-trials", args.n_trials), ("--n-envs", args.n_envs), ("--eval-freq", args.eval_freq),
+        ("--eval-episodes", args.eval_episodes), ("--threads", args.threads), ("--heartbeat", args.heartbeat),
+        ("--max-failures", args.max_failures))]
+    checks += [number_option(v, name, 0) for name, v in (
+        ("--n-startup-trials", args.n_startup_trials), ("--max-retry", args.max_retry),
+        ("--pruner-warmup", args.pruner_warmup), ("--fail-stale", args.fail_stale))]
+    checks += [number_option(args.timesteps, "--timesteps", 1, 2**53)]
+    checks += [number_option(v, name, 0, low_open=True) for name, v in (("--speed-kmh", args.speed_kmh),
+                                                                        ("--episode-s", args.episode_s))]
+    err = next((c for c in checks if c), None)
+    if err:
+        return err
     args.algo = args.algo.lower()
     for name, v, allowed in (("--algo", args.algo, ("sac", "td3", "ppo")), ("--axle", args.axle, AXLES),
                              ("--load", args.load, LOADS), ("--sampler", args.sampler, SAMPLERS),
@@ -92,7 +98,9 @@ def _settings(args):
     hp_file = args.hyperparams or str(HYPERPARAMS_DIR / f"{args.algo}.yml")
     hp = load_hyperparams(args.algo, hp_file)  # the project's loader: its format is the only one
     _, run = split_hyperparams(hp, args.algo)  # unknown keys: one line
-    space = load_search_space(args.search or HYPERPARAMS_DIR / "search" / f"{args.algo}.yml", args.algo)
+    search = args.search or HYPERPARAMS_DIR / "search" / f"{args.algo}.yml"
+    space = load_search_space(search, args.algo)
+    check_against(space, hp, args.algo, str(search))  # before the first trial: every bound and choice parses
     timesteps = int(args.timesteps if args.timesteps is not None else float(run.get("n_timesteps", 1e5)))
     return TuneSettings(algo=args.algo, axle=args.axle, load=args.load, hyperparams=hp, hyperparams_file=hp_file,
                         space=space, timesteps=timesteps, seed=args.seed, sampler=args.sampler, pruner=args.pruner,
@@ -114,13 +122,14 @@ def _tune(args, argv, prog) -> int:
     study = optuna.create_study(storage=storage, study_name=name, direction="minimize", sampler=sampler,
                                 pruner=T.make_pruner(s.pruner, args.n_startup_trials, warmup), load_if_exists=True)
     T.check_study_settings(study, s)
+    T.fail_stale(study, args.fail_stale, args.max_retry)
     runs = Path(args.runs_dir or Path("runs") / "tune" / name)
     cmd = " ".join(shlex.quote(a) for a in [sys.executable, sys.argv[0], *argv])
     obj = T.Objective(s, runs, sampler.seeds, cmd)
     print(f"{prog}: study {name!r} on {T._safe_url(args.storage)}: {s.algo} {s.axle}/{s.load}, {len(s.space)} "
           f"hyperparameters ({', '.join(s.space)}), {s.sampler} sampler, {s.pruner} pruner, {n_trials} trials of "
           f"{s.timesteps} steps; run folders in {runs}", flush=True)
-    rc = T.work(study, obj, n_trials, args.max_retry)
+    rc = T.work(study, obj, n_trials, args.max_retry, max_failures=args.max_failures)
     print(T.write_report(study, str(runs / "trials.csv")))
     return rc
 

@@ -91,3 +91,7 @@ class ActorStepSize(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
+
+
+#: the classes of the callback names a recipe may hold (agents.learning.recipes.CALLBACKS)
+REGISTRY = {f"{__name__}.{c.__name__}": c for c in (InitActorOutput, ActorStepSize)}

@@ -38,11 +38,12 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from agents.evaluation.episodes import add_changes, eval_seeds, format_table, make_vec_env, run_episodes, summarise
+from agents.learning.callbacks import REGISTRY as CALLBACK_CLASSES
 from agents.learning.convert import convert
 from agents.learning.policies import PolicyController
-from agents.learning.recipes import HYPERPARAMS_DIR, load_hyperparams, split_hyperparams
+from agents.learning.recipes import HYPERPARAMS_DIR, RecipeError, load_hyperparams, make_callbacks, parse_recipe
 from agents.learning.ridelog import CSV_KEYS, RideEval, ride_logger
-from agents.learning.sb3 import build_model, make_sb3_vec_env, recipe_callbacks, restore_weights
+from agents.learning.sb3 import build_model, make_sb3_vec_env, restore_weights
 from agents.runs.errors import AgentError
 from agents.runs.files import (
     Interrupted,
@@ -210,7 +211,8 @@ class ExperimentManager:
         o = self.opts
         hp_file = o.hyperparams or str(HYPERPARAMS_DIR / f"{o.algo}.yml")
         hp_raw = dict(o.hyperparams_dict) if o.hyperparams_dict is not None else load_hyperparams(o.algo, hp_file)
-        _, run = split_hyperparams(hp_raw, o.algo)
+        self.recipe = parse_recipe(hp_raw, o.algo)  # parsed once for the whole start
+        run = self.recipe.run
         env_kwargs = {"axle": o.axle, "load": o.load, **run.get("env_kwargs", {})}
         if o.speed_kmh is not None:
             env_kwargs["speed_kmh"] = o.speed_kmh
@@ -262,7 +264,10 @@ class ExperimentManager:
         except (KeyError, TypeError, ValueError) as e:
             raise AgentError(f"corrupt run progress {self.out / 'progress.json'}: {e}") from None
         self.config = cfg
-        _, run = split_hyperparams(cfg["hyperparams"], cfg["algo"])
+        if not isinstance(cfg.get("hyperparams"), dict):
+            raise AgentError(f"corrupt run configuration {self.out / 'config.json'}: no 'hyperparams' mapping")
+        self.recipe = parse_recipe(cfg["hyperparams"], cfg.get("algo"))
+        run = self.recipe.run
         if o.n_envs is not None or o.eval_freq is not None or o.eval_episodes is not None:
             self._settings(run, int(cfg["timesteps"]))
         if o.timesteps is not None:
@@ -278,16 +283,15 @@ class ExperimentManager:
         from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
 
-        c = self.config
-        _, run = split_hyperparams(c["hyperparams"], c["algo"])
+        c, r = self.config, self.recipe
         span = c.get("residual_span")
-        kw = {"action_param": c["action_param"], "residual_span": span, "observe_base": bool(run.get("observe_base"))}
+        kw = {"action_param": c["action_param"], "residual_span": span, "observe_base": r.observe_base}
         seed = c["seed"] + 7919 * len(c["history"])  # a resumed run draws new training terrains
         self.train_env = make_sb3_vec_env(c["env_kwargs"], c["n_envs"], "train", seed=seed,
-                                          twin=bool(run.get("twin_reward")), randomize=c.get("randomize"),
+                                          twin=r.twin_reward, randomize=c.get("randomize"),
                                           **kw)  # the twin and the randomisation: training only
         self.eval_env = make_sb3_vec_env(c["env_kwargs"], c["n_eval_episodes"], "fixed", seed_base=VALID_SEED_BASE, **kw)
-        norm_kw = run.get("normalize") or {}
+        norm_kw = r.normalize
         gamma = float(c["hyperparams"].get("gamma", 0.99))
         if norm_kw:
             self.train_env = VecNormalize(self.train_env, gamma=gamma, **norm_kw)
@@ -301,7 +305,8 @@ class ExperimentManager:
 
     def create_model(self) -> None:
         c = self.config
-        self.model = build_model(c, self.train_env, seed=c["seed"], tensorboard_log=str(self.out / "tb"))
+        self.model = build_model(c, self.train_env, seed=c["seed"], tensorboard_log=str(self.out / "tb"),
+                                 recipe=self.recipe)
         self.model.set_logger(ride_logger(str(self.out / "tb"), c["algo"], not self.opts.resume))  # + progress.csv
         if self.opts.resume:
             restore_weights(self.model, self.out / "model.zip")
@@ -332,7 +337,11 @@ class ExperimentManager:
                                          self.out / "eval_log.csv", self.t0, self.eval_hooks),
                                      best_mean_reward=float(self.progress["best_mean_reward"]),
                                      previous=self.out / "evaluations.npz" if self.opts.resume else None)
-        self.callbacks = CallbackList([self.eval_cb, StopOnSignal(self.signal_flag), *recipe_callbacks(c)])
+        try:
+            recipe_cbs = make_callbacks(self.recipe.callbacks, CALLBACK_CLASSES)
+        except RecipeError as e:
+            raise AgentError(str(e)) from None
+        self.callbacks = CallbackList([self.eval_cb, StopOnSignal(self.signal_flag), *recipe_cbs])
 
     # -- learning, saving
     def _on_signal(self, signum, frame) -> None:
@@ -372,8 +381,7 @@ class ExperimentManager:
         kw = c["env_kwargs"]
         track = kw.get("obs_mode", "sensors")
         ap = c.get("action_param") or "affine"
-        _, run = split_hyperparams(c["hyperparams"], c["algo"])
-        twin, obs_base = bool(run.get("twin_reward")), bool(run.get("observe_base"))
+        twin, obs_base = self.recipe.twin_reward, self.recipe.observe_base
         act = (f"residual over {ap.split(':', 1)[1]} (span {c.get('residual_span') or 0.5})" if ap.startswith("residual:")
                else {"log_ratio": "log damping ratio, from scratch", "affine": "damping, from scratch"}.get(ap, ap))
         return (f"training {c['algo'].upper()} for {self.learn_steps} steps ({c['n_envs']} vehicles) into {self.out}: "

@@ -26,7 +26,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from agents.learning.es import LinearPolicyController, load_linear_policy
-from agents.learning.recipes import ALGOS, algo_class, split_hyperparams
+from agents.learning.recipes import ALGOS, algo_class, parse_recipe
 from agents.learning.sb3 import _spaces_env, build_model, check_archive_data, restore_weights
 from agents.runs import paths as policy_paths
 from agents.runs.errors import AgentError  # noqa: F401 (re-exported: agents.sb3.AgentError)
@@ -49,6 +49,7 @@ from agents.runs.paths import (  # noqa: F401
     resolve_policy_path,
 )
 from torsioride_env import wrappers as _wrappers
+from torsioride_env.checks import short, short_text
 from torsioride_env.control.base import Controller
 from torsioride_env.control.face import env_action_dim, env_config
 from torsioride_env.control.registry import make_controller
@@ -78,40 +79,30 @@ def agent_to_env_action(u, action_param: str = "affine", ct_range=DEFAULT_CT_RAN
         return _wrappers.residual_action(u, base_action, ct_range, residual_span)
     raise AgentError(f"unknown action_param {action_param!r}; allowed: {ACTION_PARAMS}")
 
-class ActionMap:
-    """Agent output -> environment action for one environment (binds the residual's base law)."""
+class ActionMap(_wrappers.ActionMap):
+    """The action map of a run record's ``action_param`` for one environment: the same object
+    (:class:`torsioride_env.wrappers.ActionMap`) that training's wrappers hold, with the residual's
+    base law built from the registry, designed on ``design_env`` (default ``env``; agents.evaluation.design).
+
+    ``observe(obs)`` then ``action(u)``, or ``amap(u, obs)`` for both."""
 
     def __init__(self, action_param: str, env, ct_range=DEFAULT_CT_RANGE, residual_span: float | None = None,
-                 design_env=None):  # design_env: the residual's base law is designed on it (agents.design)
+                 design_env=None):
         self.action_param = action_param or "affine"
-        self.ct_range = tuple(ct_range)
-        self.residual_span = RESIDUAL_SPAN if residual_span is None else float(residual_span)
-        if not self.residual_span > 0:
-            raise AgentError(f"residual_span must be > 0, got {residual_span!r}")
-        self.base = None
-        if self.action_param.startswith("residual:"):
-
-            self.base = make_controller(self.action_param.split(":", 1)[1], env if design_env is None else design_env)
-        elif self.action_param not in ("affine", "log_ratio"):
-            raise AgentError(f"unknown action_param {action_param!r}; allowed: {ACTION_PARAMS}")
-
-    def reset(self):
-        if self.base is not None:
-            self.base.reset()
-
-    def base_action(self, raw_obs):
-        """The base law's action for this observation (None without a base law); call once per observation."""
-        return None if self.base is None else np.asarray(self.base(raw_obs), np.float32)
-
-    def apply(self, u, base):
-        """The environment action of agent output ``u`` over the base action ``base`` (from :meth:`base_action`)."""
-        a = agent_to_env_action(u, self.action_param, self.ct_range, base, self.residual_span)
-        if self.base is not None:
-            self.base.applied(a)  # the base law's estimator predicts with the damping really sent
-        return a
+        kind, _, name = str(self.action_param).partition(":")
+        if kind not in ("affine", "log_ratio", "residual") or (kind == "residual") != bool(name) or \
+                (kind != "residual" and ":" in str(self.action_param)):
+            raise AgentError(f"unknown action_param {short(action_param)}; allowed: {', '.join(ACTION_PARAMS)}")
+        self.residual_span = RESIDUAL_SPAN if residual_span is None else residual_span
+        try:
+            base = make_controller(name, env if design_env is None else design_env) if kind == "residual" else None
+            super().__init__(kind, ct_range, base, self.residual_span)
+        except (TypeError, ValueError) as e:
+            raise AgentError(f"{'residual_span' if 'span' in str(e) else 'action_param'}: {short_text(e)}") from None
 
     def __call__(self, u, raw_obs):
-        return self.apply(u, self.base_action(raw_obs))
+        self.observe(raw_obs)
+        return self.action(u)
 
 # ----------------------------------------------------------------------------- loaded policies
 class PolicyController(Controller):
@@ -129,6 +120,8 @@ class PolicyController(Controller):
 
         self.model_path = Path(model_path)
         self.config = config or {}
+        hp = self.config.get("hyperparams")
+        self.recipe = parse_recipe(hp, self.config.get("algo")) if isinstance(hp, dict) else None  # parsed once
         try:
             check_archive(self.model_path)
             pickled_vn = vecnorm_path is not None and Path(vecnorm_path).suffix in (".pkl", ".pickle")
@@ -154,15 +147,14 @@ class PolicyController(Controller):
         self._stack = None
         self.action_param = self.config.get("action_param", "affine") or "affine"
         self.residual_span = self.config.get("residual_span")  # None (older runs): RESIDUAL_SPAN
-        hp = self.config.get("hyperparams")
-        self.observe_base = bool(split_hyperparams(hp, self.config.get("algo"))[1].get("observe_base")) \
-            if isinstance(hp, dict) else False  # the residual's base action is part of the observation
+        # the residual's base action is part of the observation (the parsed recipe of _load_safe)
+        self.observe_base = self.recipe.observe_base if self.recipe is not None else False
         self._amap = None
 
     def _load_safe(self):
         self.algo = self.config["algo"]
         obs_space, act_space = spaces_from_record(self.config["spaces"])
-        model = build_model(self.config, _spaces_env(obs_space, act_space), inference=True)
+        model = build_model(self.config, _spaces_env(obs_space, act_space), inference=True, recipe=self.recipe)
         check_archive_data(self.model_path, model)
         restore_weights(model, self.model_path)
         return model
@@ -226,8 +218,8 @@ class PolicyController(Controller):
         if self.observe_base:
             if self._amap is None:
                 raise AgentError("call check_env(env) before using a residual policy (it binds the base law)")
-            base = self._amap.base_action(raw)
-            return self._amap.apply(self.agent_output(np.concatenate([raw, base], axis=-1)), base)
+            base = self._amap.observe(raw)
+            return self._amap.action(self.agent_output(np.concatenate([raw, base], axis=-1)))
         act = self.agent_output(raw)
         if self._amap is None:
             if self.action_param.startswith("residual:"):

@@ -32,22 +32,26 @@ callbacks); a hyperparameter *file* with those keys is refused with the new spel
 from __future__ import annotations
 
 import ast
-import importlib
 import os
+from dataclasses import dataclass
 from pathlib import Path
-
-import yaml
+from types import MappingProxyType
 
 from agents.runs.errors import AgentError
-from agents.runs.files import MAX_JSON_BYTES, RunFileError, read_bytes
+from agents.runs.files import MAX_JSON_BYTES, RunFileError
+from agents.runs.yamlfile import load_yaml
 from torsioride_env import wrappers as w
+from torsioride_env.checks import finite_number, short, short_text
+from torsioride_env.control.registry import BUILTIN
 from torsioride_env.twin import PassiveTwinReward
 
 SIDE_SECTION = "train.py"
 SIDE_KEYS = ("eval_freq", "n_eval_episodes", "eval_episode_s")
 LEGACY_KEYS = ("action_param", "residual_span", "zero_mean_init", "init_log_std", "actor_lr_scale", "actor_delay")
-#: modules whose callbacks a hyperparameter entry may name (train.py; rl-zoo3 imports any)
-CALLBACK_MODULES = ("agents.", "stable_baselines3.", "sb3_contrib.", "rl_zoo3.")
+#: the callbacks a hyperparameter entry (a recipe file, a run folder's config.json, a tuning trial)
+#: may name: the project's own (:mod:`agents.learning.callbacks`); rl-zoo3 imports any, train.py
+#: builds these only, so nothing a file names is imported or called
+CALLBACKS = ("agents.learning.callbacks.InitActorOutput", "agents.learning.callbacks.ActorStepSize")
 WRAPPER_MODULE = "torsioride_env.wrappers"
 _NEW_SPELLING = {
     "action_param": "env_wrapper: [torsioride_env.wrappers.ResidualAction: {base: LAW}] "
@@ -71,20 +75,20 @@ def read_entry(data, env_id: str, path) -> dict:
     entry = dict(data[env_id])
     old = [k for k in LEGACY_KEYS if k in entry]
     if old:
-        raise RecipeError(f"{path}: {old[0]!r} is the old format; write {_NEW_SPELLING[old[0]]} (rl-zoo3 loads that)")
+        raise RecipeError(f"{path}: {short(old[0])} is the old format; write {_NEW_SPELLING[old[0]]} (rl-zoo3 loads that)")
     misplaced = [k for k in SIDE_KEYS if k in entry]
     if misplaced:
-        raise RecipeError(f"{path}: {misplaced[0]!r} belongs in the file's {SIDE_SECTION!r} section (rl-zoo3 would "
+        raise RecipeError(f"{path}: {short(misplaced[0])} belongs in the file's {SIDE_SECTION!r} section (rl-zoo3 would "
                           f"pass it to the algorithm): write '{SIDE_SECTION}:' then '  {misplaced[0]}: ...' at top level")
     if "env_kwargs" in entry and not isinstance(entry["env_kwargs"], dict):
         raise RecipeError(f"{path}: env_kwargs must be a mapping (rl-zoo3 passes it to gym.make), "
-                          f"e.g. env_kwargs: {{obs_mode: state}}; got {entry['env_kwargs']!r}")
+                          f"e.g. env_kwargs: {{obs_mode: state}}; got {short(entry['env_kwargs'])}")
     side = data.get(SIDE_SECTION) or {}
     if not isinstance(side, dict) or set(side) - set(SIDE_KEYS):
         raise RecipeError(f"{path}: the {SIDE_SECTION!r} section may hold {', '.join(SIDE_KEYS)} only")
     clash = sorted(set(side) & set(entry))
     if clash:
-        raise RecipeError(f"{path}: {clash[0]!r} both in {env_id!r} and in {SIDE_SECTION!r}")
+        raise RecipeError(f"{path}: {short(clash[0])} both in {env_id!r} and in {SIDE_SECTION!r}")
     return {**entry, **side}
 
 
@@ -100,10 +104,10 @@ def entries(value, key: str) -> list[tuple[str, dict]]:
         elif isinstance(item, dict) and len(item) == 1 and isinstance(next(iter(item)), str):
             name, kw = next(iter(item.items()))
             if kw is not None and not isinstance(kw, dict):
-                raise RecipeError(f"{key}: the arguments of {name!r} must be a mapping, got {kw!r}")
+                raise RecipeError(f"{key}: the arguments of {short(name)} must be a mapping, got {short(kw)}")
             out.append((name, dict(kw or {})))
         else:
-            raise RecipeError(f"{key}: each item is a dotted name or {{name: {{kwargs}}}}, got {item!r}")
+            raise RecipeError(f"{key}: each item is a dotted name or {{name: {{kwargs}}}}, got {short(item)}")
     return out
 
 
@@ -132,17 +136,34 @@ def action_of_wrappers(value) -> tuple[str, float | None]:
     name, kw = items[0]
     cls = name.rpartition(".")[2]
     if name.rpartition(".")[0] != WRAPPER_MODULE or cls not in ("LogRatioAction", "ResidualAction"):
-        raise RecipeError(f"env_wrapper: {name!r} is not an action wrapper of {WRAPPER_MODULE} "
+        raise RecipeError(f"env_wrapper: {short(name)} is not an action wrapper of {WRAPPER_MODULE} "
                           f"(LogRatioAction, ResidualAction) nor the reward wrapper {TWIN_WRAPPER}")
     if cls == "LogRatioAction":
         if kw:
-            raise RecipeError(f"env_wrapper: LogRatioAction takes no arguments, got {sorted(kw)}")
+            raise RecipeError(f"env_wrapper: LogRatioAction takes no arguments, got {short(sorted(kw))}")
         return "log_ratio", None
     unknown = sorted(set(kw) - {"base", "span", "observe_base"})
     if unknown or not isinstance(kw.get("base", "clipped_lqr"), str) or not isinstance(kw.get("observe_base", False), bool):
         raise RecipeError(f"env_wrapper: ResidualAction takes 'base' (a controller name), 'span' and 'observe_base' "
-                          f"(true/false), got {kw}")
-    return f"residual:{kw.get('base', 'clipped_lqr')}", (None if kw.get("span") is None else float(kw["span"]))
+                          f"(true/false), got {short(kw)}")
+    base = check_base(kw.get("base", "clipped_lqr"), "env_wrapper: ResidualAction 'base'")
+    return f"residual:{base}", (None if kw.get("span") is None else finite_number(kw["span"], "ResidualAction 'span'"))
+
+
+def check_base(name, where: str = "residual base") -> str:
+    """A residual's base law named by a file: a controller name of the registry
+    (:data:`torsioride_env.control.registry.BUILTIN`), never an importable ``module:factory``
+    (that form is for Python callers of :class:`torsioride_env.wrappers.ResidualAction` only)."""
+    if not isinstance(name, str) or name not in BUILTIN:
+        raise RecipeError(f"{where} {short(name)} is not a controller of the registry; allowed: {', '.join(BUILTIN)}")
+    return name
+
+
+def check_callback(name) -> str:
+    """A callback named by a file: one of :data:`CALLBACKS`."""
+    if name not in CALLBACKS:
+        raise RecipeError(f"callback {short(name)} is not allowed; allowed: {', '.join(CALLBACKS)}")
+    return name
 
 
 def observe_base_of_wrappers(value) -> bool:
@@ -166,14 +187,14 @@ def action_wrappers(action_param: str, residual_span: float | None = None, twin:
         return []
     if action_param == "log_ratio":
         return [(w.LogRatioAction, {})]
-    if action_param.startswith("residual:"):
-        kw = {"base": action_param.split(":", 1)[1]}
+    if isinstance(action_param, str) and action_param.startswith("residual:"):
+        kw = {"base": check_base(action_param.split(":", 1)[1], "action_param 'residual:<base>': base")}
         if residual_span is not None:
             kw["span"] = float(residual_span)
         if observe_base:
             kw["observe_base"] = True
         return [(w.ResidualAction, kw)]
-    raise RecipeError(f"unknown action_param {action_param!r}; allowed: affine, log_ratio, residual:<controller>")
+    raise RecipeError(f"unknown action_param {short(action_param)}; allowed: affine, log_ratio, residual:<controller>")
 
 
 def legacy_callbacks(hp: dict) -> list[tuple[str, dict]]:
@@ -189,25 +210,18 @@ def legacy_callbacks(hp: dict) -> list[tuple[str, dict]]:
     return out
 
 
-def make_callbacks(items: list[tuple[str, dict]]) -> list:
-    """SB3 callback instances of [(dotted name, kwargs)] (names under :data:`CALLBACK_MODULES`)."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
+def make_callbacks(items: list[tuple[str, dict]], classes: dict) -> list:
+    """SB3 callback instances of [(dotted name, kwargs)]: ``classes`` maps each name of
+    :data:`CALLBACKS` to its class (:data:`agents.learning.callbacks.REGISTRY`); nothing is imported."""
     out = []
     for name, kw in items:
-        if not name.startswith(CALLBACK_MODULES) or "." not in name:
-            raise RecipeError(f"callback {name!r}: only callbacks of {', '.join(m[:-1] for m in CALLBACK_MODULES)}")
-        mod, _, cls = name.rpartition(".")
-        try:
-            klass = getattr(importlib.import_module(mod), cls)
-        except (ImportError, AttributeError) as e:
-            raise RecipeError(f"callback {name!r}: {e}") from None
-        if not (isinstance(klass, type) and issubclass(klass, BaseCallback)):
-            raise RecipeError(f"callback {name!r} is not an SB3 callback class")
+        klass = classes.get(check_callback(name))
+        if klass is None:
+            raise RecipeError(f"callback {short(name)}: no class given for it")
         try:
             out.append(klass(**kw))
-        except TypeError as e:
-            raise RecipeError(f"callback {name!r}: {e}") from None
+        except (TypeError, ValueError) as e:
+            raise RecipeError(f"callback {short(name)}: {short_text(e)}") from None
     return out
 
 
@@ -229,11 +243,9 @@ def load_hyperparams(algo: str, path: str | os.PathLike | None = None, env_id: s
             path = shipped
 
     try:
-        data = yaml.safe_load(read_bytes(path, MAX_JSON_BYTES, "hyperparameter file"))
+        data = load_yaml(path, MAX_JSON_BYTES, "hyperparameter file")
     except RunFileError as e:
         raise AgentError(str(e)) from None
-    except (yaml.YAMLError, OSError) as e:
-        raise AgentError(f"cannot read hyperparameter file {path}: {str(e).splitlines()[0]}") from None
 
     try:  # rl-zoo3's format, plus the file's "train.py" section (agents/learning/recipes.py)
         return read_entry(data, env_id, path)
@@ -263,9 +275,9 @@ def parse_kwargs_string(s) -> dict:
     try:
         out = conv(ast.parse(s.strip(), mode="eval").body)
     except (ValueError, SyntaxError) as e:
-        raise AgentError(f"cannot parse hyperparameter value {s!r}: {e}") from None
+        raise AgentError(f"cannot parse hyperparameter value {short(s)}: {short_text(e)}") from None
     if not isinstance(out, dict):
-        raise AgentError(f"hyperparameter value {s!r} must be a dict")
+        raise AgentError(f"hyperparameter value {short(s)} must be a dict")
     if "activation_fn" in out:
         import torch.nn as nn
 
@@ -283,7 +295,7 @@ def algo_class(algo: str):
     try:
         return {"sac": SAC, "td3": TD3, "ppo": PPO}[algo]
     except KeyError:
-        raise AgentError(f"unknown algorithm {algo!r}; choose from {', '.join(ALGOS)}") from None
+        raise AgentError(f"unknown algorithm {short(algo)}; choose from {', '.join(ALGOS)}") from None
 
 
 def allowed_keys(algo: str) -> set[str]:
@@ -313,7 +325,7 @@ def split_hyperparams(hp: dict, algo: str | None = None) -> tuple[dict, dict]:
     if algo is not None:
         unknown = sorted(set(hp) - allowed_keys(algo))
         if unknown:
-            raise AgentError(f"unknown hyperparameter key(s) {', '.join(map(repr, unknown))} for {algo}; allowed: "
+            raise AgentError(f"unknown hyperparameter key(s) {short(unknown)} for {algo}; allowed: "
                              f"{', '.join(sorted(allowed_keys(algo)))}")
     run = {}
     for k in RUN_KEYS:
@@ -336,6 +348,48 @@ def split_hyperparams(hp: dict, algo: str | None = None) -> tuple[dict, dict]:
     _recipe_settings(hp, run)
     return hp, run
 
+@dataclass(frozen=True)
+class Recipe:
+    """A hyperparameter entry parsed once (:func:`parse_recipe`): the algorithm's constructor
+    arguments and the run settings, read-only, passed to everything one training start needs
+    (environments, model, callbacks, the run's description) instead of re-parsing the entry."""
+
+    algo: str | None
+    algo_kwargs: MappingProxyType  #: constructor arguments of the SB3 algorithm
+    run: MappingProxyType  #: n_timesteps, n_envs, normalize, env_kwargs, eval_*, action_param, ...
+
+    @property
+    def action_param(self) -> str:
+        return self.run.get("action_param") or "affine"
+
+    @property
+    def residual_span(self) -> float | None:
+        return self.run.get("residual_span")
+
+    @property
+    def twin_reward(self) -> bool:
+        return bool(self.run.get("twin_reward"))
+
+    @property
+    def observe_base(self) -> bool:
+        return bool(self.run.get("observe_base"))
+
+    @property
+    def callbacks(self) -> list[tuple[str, dict]]:
+        return list(self.run.get("callback") or [])
+
+    @property
+    def normalize(self):
+        """VecNormalize's keyword arguments ({} or False: no normalisation)."""
+        return self.run.get("normalize") or {}
+
+
+def parse_recipe(hp: dict, algo: str | None = None) -> Recipe:
+    """The :class:`Recipe` of a hyperparameter entry (:func:`split_hyperparams`' checks)."""
+    kw, run = split_hyperparams(hp, algo)
+    return Recipe(algo, MappingProxyType(kw), MappingProxyType(run))
+
+
 def _recipe_settings(hp: dict, run: dict) -> None:
     """run["action_param"], run["residual_span"], run["callback"] of ``env_wrapper`` / ``callback``
     (or of an old record's keys, popped from ``hp``)."""
@@ -343,7 +397,7 @@ def _recipe_settings(hp: dict, run: dict) -> None:
     legacy = {k: hp.pop(k) for k in LEGACY_KEYS if k in hp}
     try:
         if legacy and ("env_wrapper" in run or "callback" in run):
-            raise RecipeError(f"{sorted(legacy)[0]!r} (old format) next to env_wrapper/callback")
+            raise RecipeError(f"{short(sorted(legacy)[0])} (old format) next to env_wrapper/callback")
         if legacy:
             run["action_param"] = legacy.get("action_param") or "affine"
             run["residual_span"] = legacy.get("residual_span")
@@ -353,6 +407,6 @@ def _recipe_settings(hp: dict, run: dict) -> None:
             run["action_param"], run["residual_span"] = action_of_wrappers(wr)
             run["twin_reward"] = twin_of_wrappers(wr)
             run["observe_base"] = observe_base_of_wrappers(wr)
-            run["callback"] = entries(run.get("callback"), "callback")
+            run["callback"] = [(check_callback(n), kw) for n, kw in entries(run.get("callback"), "callback")]
     except RecipeError as e:
         raise AgentError(str(e)) from None

@@ -11,11 +11,11 @@ import numpy as np
 from agents.learning.recipes import (
     ALGOS,
     ENV_ID,
+    Recipe,
     RecipeError,
     action_wrappers,
     algo_class,
-    make_callbacks,
-    split_hyperparams,
+    parse_recipe,
 )
 from agents.runs.errors import AgentError  # noqa: F401 (re-exported: agents.runs.errors.AgentError)
 from agents.runs.files import load_weights, spaces_from_record, spaces_record  # noqa: F401 (config.json's "spaces")
@@ -101,28 +101,21 @@ def _spaces_env(obs_space, act_space):
 
     return DummyVecEnv([SpacesOnly])
 
-def build_model(config: dict, env, seed: int | None = None, tensorboard_log: str | None = None, inference=False):
+def build_model(config: dict, env, seed: int | None = None, tensorboard_log: str | None = None, inference=False,
+                recipe: Recipe | None = None):
     """A new SB3 model of ``config["algo"]`` with ``config["hyperparams"]`` on ``env`` (train.py's
-    construction; ``inference``: tiny replay buffer, for a policy whose weights are loaded next)."""
+    construction; ``inference``: tiny replay buffer, for a policy whose weights are loaded next);
+    ``recipe``: the hyperparameters already parsed (:func:`agents.learning.recipes.parse_recipe`)."""
     algo = config.get("algo")
     if algo not in ALGOS or not isinstance(config.get("hyperparams"), dict):
         raise AgentError("the run's config.json has no valid 'algo' and 'hyperparams'")
-    algo_kw, _ = split_hyperparams(config["hyperparams"], algo)
-    kw = make_action_noise(algo_kw, int(np.prod(env.action_space.shape)))
+    recipe = recipe if recipe is not None else parse_recipe(config["hyperparams"], algo)
+    kw = make_action_noise(dict(recipe.algo_kwargs), int(np.prod(env.action_space.shape)))
     policy = kw.pop("policy", "MlpPolicy")
     if inference and "buffer_size" in kw:
         kw["buffer_size"] = 1
     model = algo_class(algo)(policy, env, seed=seed, verbose=0, device="cpu", tensorboard_log=tensorboard_log, **kw)
-    return model  # the recipe's callbacks (recipe_callbacks; e.g. the actor's initialisation) act in learn()
-
-def recipe_callbacks(config: dict) -> list:
-    """The SB3 callbacks of a run's hyperparameters (``callback`` entries, agents.learning.callbacks)."""
-
-    _, run = split_hyperparams(config["hyperparams"], config["algo"])
-    try:
-        return make_callbacks(run["callback"])
-    except RecipeError as e:
-        raise AgentError(str(e)) from None
+    return model  # the recipe's callbacks (e.g. the actor's initialisation) act in learn()
 
 def check_archive_data(path, model) -> None:
     """Refuse an archive whose ``data`` entry (parsed as JSON, nothing unpickled) holds a key that

@@ -27,10 +27,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
-
-from agents.learning.recipes import allowed_keys, parse_kwargs_string
+from agents.learning.recipes import allowed_keys, parse_kwargs_string, parse_recipe
 from agents.runs.errors import AgentError
+from agents.runs.files import MAX_JSON_BYTES, RunFileError
+from agents.runs.yamlfile import load_yaml
+from torsioride_env.checks import short, short_text
 
 TYPES = ("float", "int", "categorical")
 _FIELDS = {"float": {"type", "low", "high", "log", "step"}, "int": {"type", "low", "high", "log", "step"},
@@ -67,13 +68,10 @@ def _check_entry(name: str, spec, where: str) -> dict:
 
 def load_search_space(path, algo: str) -> dict[str, dict]:
     """The checked entries of a search-space file (AgentError with one line if anything is wrong)."""
-    p = Path(path)
     try:
-        data = yaml.safe_load(p.read_text())
-    except OSError as e:
-        raise AgentError(f"cannot read search space {path}: {e.strerror or e}") from None
-    except yaml.YAMLError as e:
-        raise AgentError(f"cannot parse search space {path}: {str(e).splitlines()[0]}") from None
+        data = load_yaml(Path(path), MAX_JSON_BYTES, "search space")
+    except RunFileError as e:
+        raise AgentError(str(e)) from None
     if not isinstance(data, dict) or not data:
         raise AgentError(f"{path}: a search space is a non-empty mapping name: {{type: ..., ...}}")
     keys = allowed_keys(algo)
@@ -86,6 +84,27 @@ def load_search_space(path, algo: str) -> dict[str, dict]:
             raise AgentError(f"{path}: {name!r} is not a hyperparameter of {algo} (allowed: {', '.join(sorted(keys))})")
         space[str(name)] = _check_entry(str(name), spec, str(path))
     return space
+
+
+def candidates(spec: dict) -> list:
+    """The values of an entry a check tries: its bounds, or every choice."""
+    if spec["type"] == "categorical":
+        ch = spec["choices"]
+        return list(ch.values()) if isinstance(ch, dict) else list(ch)
+    return [spec["low"], spec["high"]]
+
+
+def check_against(space: dict[str, dict], hyperparams: dict, algo: str, where: str = "search space") -> None:
+    """Refuse (one line) a search space whose values do not make a valid entry of the recipe
+    ``hyperparameters``: each entry's bounds and choices are set one at a time and the result is
+    parsed as a training would parse it, before any trial runs."""
+    for name, spec in space.items():
+        for v in candidates(spec):
+            try:
+                parse_recipe(apply(hyperparams, {name: v}), algo)
+            except (AgentError, ValueError, TypeError) as e:
+                raise AgentError(f"{where}: entry {short(name)} = {short(v)} does not fit the recipe: "
+                                 f"{short_text(e)}") from None
 
 
 def suggest(trial, space: dict[str, dict]) -> dict:

@@ -50,6 +50,7 @@ from agents.learning.search_space import apply, suggest
 from agents.runs.errors import AgentError
 from agents.runs.files import RunFileError, atomic_write
 from agents.runs.provenance import git_revision, package_version
+from torsioride_env.checks import short_text
 
 SAMPLERS = ("tpe", "random", "grid")
 PRUNERS = ("median", "halving", "none")
@@ -116,11 +117,26 @@ def _rdb(url: str, heartbeat: int, max_retry: int, attempts: int = 5):
             with warnings.catch_warnings():  # the heartbeat is "experimental" since Optuna 2.9
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
                 return optuna.storages.RDBStorage(url, heartbeat_interval=heartbeat, grace_period=2 * heartbeat,
-                                                  heartbeat_stale_trial_callback=retry_callback(max_retry))
+                                                  heartbeat_stale_trial_callback=retry_callback(max_retry),
+                                                  engine_kwargs=connect_timeout_kwargs(url))
         except (IntegrityError, ProgrammingError):
             if k == attempts - 1:
                 raise
             time.sleep(0.5 + (os.getpid() % 16) / 10 + k)
+
+
+CONNECT_TIMEOUT_S = 10  #: seconds a database connection may take (a server that accepts but never answers)
+
+
+def connect_timeout_kwargs(url: str, seconds: int = CONNECT_TIMEOUT_S) -> dict:
+    """SQLAlchemy ``engine_kwargs`` bounding the connection time of the URL's driver (PostgreSQL,
+    MySQL: ``connect_timeout``; SQLite: ``timeout``, the wait for a locked file)."""
+    scheme = url.split("://", 1)[0].split("+", 1)[0].lower()
+    if scheme in ("postgresql", "postgres", "mysql", "mariadb"):
+        return {"connect_args": {"connect_timeout": int(seconds)}}
+    if scheme == "sqlite":
+        return {"connect_args": {"timeout": int(seconds)}}
+    return {}
 
 
 def _safe_url(url: str) -> str:
@@ -294,10 +310,21 @@ class Objective:
             trial.set_user_attr(k, v)
 
     def __call__(self, trial) -> float:
+        """One trial; the error that failed it, if any, is kept in ``self.error`` (one line)."""
         import optuna
 
+        self.interrupted = self.os_error = self.error = None
+        try:
+            return self._trial(trial)
+        except optuna.TrialPruned:
+            raise
+        except Exception as e:
+            self.error = short_text(f"{type(e).__name__}: {e}")
+            raise
 
-        self.interrupted = self.os_error = None
+    def _trial(self, trial) -> float:
+        import optuna
+
         hp = apply(self.s.hyperparams, suggest(trial, self.s.space))
         if self.s.n_envs is not None:
             hp["n_envs"] = int(self.s.n_envs)
@@ -344,8 +371,49 @@ def budget_used(study) -> int:
     return len(study.get_trials(deepcopy=False, states=tuple(TrialState[s] for s in _BUDGET_STATES)))
 
 
-def work(study, objective: Objective, n_trials: int, max_retry: int = 2, log=print) -> int:
-    """Take trials until the study holds ``n_trials`` (complete, pruned, running); exit status."""
+def running_trials(study) -> list:
+    """The study's RUNNING trials (a worker's, or one a killed worker left behind)."""
+    from optuna.trial import TrialState
+
+    return study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+
+
+def fail_stale(study, seconds: float | None, max_retry: int = 2, log=print) -> int:
+    """Report the RUNNING trials at a worker's start; with ``seconds``, mark those started more
+    than ``seconds`` ago failed (their workers are gone: a journal has no heartbeat) and queue
+    them again (Optuna's retry callback).  Returns how many were failed."""
+    import datetime
+
+    from optuna.trial import TrialState
+
+    running = running_trials(study)
+    if not running:
+        return 0
+    now = datetime.datetime.now()
+    ages = {t.number: (now - t.datetime_start).total_seconds() if t.datetime_start else 0.0 for t in running}
+    if seconds is None:
+        log(f"note: {len(running)} trial{'s' if len(running) != 1 else ''} of study {study.study_name!r} "
+            f"RUNNING ({', '.join(f'{n}: {a:.0f} s' for n, a in ages.items())}); they count against --n-trials. If "
+            f"their workers are gone, --fail-stale SECONDS marks those running longer than SECONDS failed and "
+            f"queues them again")
+        return 0
+    retry, n = retry_callback(max_retry), 0
+    for t in running:
+        if ages[t.number] > seconds:
+            study._storage.set_trial_state_values(t._trial_id, TrialState.FAIL)
+            retry(study, study._storage.get_trial(t._trial_id))
+            n += 1
+            log(f"trial {t.number} RUNNING for {ages[t.number]:.0f} s > {seconds:g} s: marked failed, queued again")
+    return n
+
+
+MAX_FAILURES = 3  #: consecutive failed trials after which a worker stops
+
+
+def work(study, objective: Objective, n_trials: int, max_retry: int = 2, log=print,
+         max_failures: int = MAX_FAILURES) -> int:
+    """Take trials until the study holds ``n_trials`` (complete, pruned, running); exit status.
+    A worker whose last ``max_failures`` trials failed stops (status 1) with the last error."""
     import warnings
 
     import optuna
@@ -361,14 +429,16 @@ def work(study, objective: Objective, n_trials: int, max_retry: int = 2, log=pri
             log(f"trial {ft.number} stopped ({why}): " + (f"queued again (retry {n} of {max_retry})"
                                                           if n <= max_retry else f"not retried ({max_retry} retries)"))
 
-    done = 0
+    done = failed = 0
     while True:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             optuna.storages.fail_stale_trials(study)  # RDB with heartbeat: dead workers' trials, retried
         used = budget_used(study)
         if used >= n_trials:
-            log(f"study {study.study_name!r} holds {used} of {n_trials} trials: this worker stops "
+            running = len(running_trials(study))
+            log(f"study {study.study_name!r} holds {used} of {n_trials} trials"
+                f"{f' ({running} running)' if running else ''}: this worker stops "
                 f"after {done} trial{'s' if done != 1 else ''}")
             return 0
         study.optimize(objective, n_trials=1, catch=CATCH, callbacks=[after], gc_after_trial=False)
@@ -377,6 +447,11 @@ def work(study, objective: Objective, n_trials: int, max_retry: int = 2, log=pri
             return 128 + int(objective.interrupted)
         if objective.os_error is not None:
             log(f"error: {objective.os_error}; this worker stops (the trial is queued again)")
+            return 1
+        failed = failed + 1 if getattr(objective, "error", None) is not None else 0
+        if failed >= max_failures:
+            log(f"error: {failed} trials in a row failed, the last with: {objective.error}; this worker stops "
+                f"(--max-failures sets how many)")
             return 1
 
 

@@ -23,18 +23,18 @@ Units: sizes in bytes.
 
 from __future__ import annotations
 
-import errno
 import hashlib
 import io
 import json
 import os
 import stat
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 from filelock import FileLock, Timeout
+
+from torsioride_env.files import atomic_write as _atomic_write
 
 MAX_JSON_BYTES = 16 * 2**20  #: config.json, progress.json, vecnormalize.json
 MAX_ARCHIVE_BYTES = 512 * 2**20  #: a model .zip (compressed and total uncompressed size)
@@ -44,16 +44,6 @@ MANIFEST = "SHA256SUMS"
 VECNORM_FORMAT = "torsioride-vecnormalize-1"
 BUFFER_FORMAT = "torsioride-replay-buffer-1"
 PICKLE_SUFFIXES = (".pkl", ".pickle")
-
-
-def _file_mode() -> int:
-    """0o666 minus the process umask: what ``open(path, "w")`` would give (mkstemp gives 0o600)."""
-    old = os.umask(0o022)
-    os.umask(old)
-    return 0o666 & ~old
-
-
-_MODE = _file_mode()
 
 
 class RunFileError(Exception):
@@ -151,29 +141,12 @@ def sha256(path) -> str:
 
 # ----------------------------------------------------------------------------- writing
 def atomic_write(path, data: bytes | str) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file in the same folder + ``os.replace``)."""
-    path = Path(path)
-    if isinstance(data, str):
-        data = data.encode("utf-8")
-    tmp = None
+    """Write ``data`` to ``path`` atomically (:func:`torsioride_env.files.atomic_write`: temporary
+    file in the same folder, fsync, ``os.replace``, the folder fsynced); RunFileError on failure."""
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "wb") as fh:
-            os.fchmod(fh.fileno(), _MODE)
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        tmp = None
+        _atomic_write(path, data)
     except OSError as e:
-        what = "the disk is full" if e.errno == errno.ENOSPC else (e.strerror or str(e))
-        raise RunFileError(f"cannot save {path}: {what}") from None
-    finally:
-        if tmp is not None:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
+        raise RunFileError(str(e).replace("cannot write", "cannot save", 1)) from None
 
 
 def atomic_write_json(path, obj) -> None:

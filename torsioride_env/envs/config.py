@@ -7,11 +7,13 @@ Arguments table of :class:`torsioride_env.envs.TorsioRideEnv` documents every fi
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import terrain
+from ..checks import short
 from ..params import LOADS
 
 AXLES = ("front", "rear", "both")
@@ -24,10 +26,9 @@ PREVIEW_POINTS_MAX = 64
 
 
 def _num(name, value, lo=None, hi=None, lo_open=False, allowed=""):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number{allowed}, got {value!r}") from None
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):  # not True, "5", 1j
+        raise ValueError(f"{name} must be a real number{allowed}, got {short(value)} ({type(value).__name__})")
+    v = float(value)
     ok = math.isfinite(v)
     if ok and lo is not None:
         ok = v > lo if lo_open else v >= lo
@@ -36,7 +37,7 @@ def _num(name, value, lo=None, hi=None, lo_open=False, allowed=""):
     if not ok:
         lo_s = "" if lo is None else (f"> {lo}" if lo_open else f">= {lo}")
         hi_s = "" if hi is None else f"<= {hi}"
-        raise ValueError(f"{name} must be finite {lo_s} {hi_s}{allowed}, got {value!r}".replace("  ", " "))
+        raise ValueError(f"{name} must be finite {lo_s} {hi_s}{allowed}, got {short(value)}".replace("  ", " "))
     return v
 
 
@@ -75,11 +76,11 @@ class RideConfig:
 
     def __post_init__(self):
         if self.axle not in AXLES:
-            raise ValueError(f"axle must be one of {AXLES}, got {self.axle!r}")
+            raise ValueError(f"axle must be one of {AXLES}, got {short(self.axle)}")
         if self.load not in LOADS:
-            raise ValueError(f"load must be one of {tuple(LOADS)}, got {self.load!r}")
+            raise ValueError(f"load must be one of {tuple(LOADS)}, got {short(self.load)}")
         if self.obs_mode not in OBS_MODES:
-            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {self.obs_mode!r}")
+            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {short(self.obs_mode)}")
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
         set_("speed_kmh", _num("speed_kmh", self.speed_kmh, terrain.SPEED_MIN_KMH, terrain.SPEED_MAX_KMH,
                                allowed=f" in [{terrain.SPEED_MIN_KMH}, {terrain.SPEED_MAX_KMH}] km/h"))

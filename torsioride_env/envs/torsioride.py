@@ -7,6 +7,7 @@ import numpy as np
 
 from torsioride_env.envs.render import RideRenderer
 
+from ..checks import short
 from ._blas import blas_limited
 from ._common import RideFace, get_core, info_arrays, info_row, make_spaces, post_info_row
 from .core import DEFAULT_CT_RANGE, RideConfig
@@ -24,13 +25,44 @@ def check_spec_steps(spec, cfg: RideConfig, max_episode_steps=None):
             f"leave max_episode_steps out (or pass {cfg.episode_steps})")
 
 
+def as_action(action, rows: int, n_links: int) -> np.ndarray:
+    """``action`` as a float32 array of ``rows`` x ``n_links`` (vehicles x suspended links) after the
+    checks of every step: real numbers (``TypeError`` for booleans, complex numbers, strings,
+    objects), ``rows * n_links`` of them (``ValueError`` naming the shapes; a single env takes
+    ``(n_links,)``, a vector env ``(num_envs, n_links)``), all finite (:func:`check_action`)."""
+    a = np.asarray(action)
+    if a.dtype.kind not in "fiu":  # b: bool, c: complex, U/S: strings, O: objects
+        raise TypeError(f"the action must be real numbers in [-1, 1], got an array of dtype {a.dtype}")
+    if a.size != rows * n_links:
+        want = (n_links,) if rows == 1 else (rows, n_links)
+        raise ValueError(f"the action must have shape {want} (one value per suspended link"
+                         f"{'' if rows == 1 else ' and vehicle'}), got shape {a.shape}")
+    a = a.astype(np.float32, copy=False).reshape(rows, n_links)
+    check_action(a)
+    return a
+
+
 def check_action(a: np.ndarray) -> None:
-    """Actions are finite numbers (values outside [-1, 1] are clipped; NaN is refused before any
-    vehicle moves, so the environment stays usable)."""
+    """Actions are finite numbers: values outside [-1, 1] are clipped, NaN and infinities are
+    refused before any vehicle moves (so the environment stays usable)."""
     s = a.sum()
-    if s != s and np.isnan(a).any():  # (the sum is NaN if an entry is: one reduction in the usual case)
-        bad = np.nonzero(np.isnan(a).reshape(a.shape[0], -1).any(axis=1))[0].tolist()
-        raise ValueError(f"the action contains NaN (vehicle rows {bad}); actions must be numbers in [-1, 1]")
+    if not np.isfinite(s) and not np.isfinite(a).all():  # (one reduction in the usual, finite case)
+        bad = np.nonzero(~np.isfinite(a).reshape(a.shape[0], -1).all(axis=1))[0].tolist()
+        raise ValueError(f"the action contains NaN or an infinity (vehicle rows {bad}); actions must be "
+                         f"finite numbers in [-1, 1]")
+
+
+def check_options(options, allowed: tuple = ()) -> dict:
+    """``reset(options=...)``: None or a mapping whose keys are among ``allowed``; else ValueError."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise TypeError(f"reset options must be a dict or None, got {type(options).__name__}")
+    unknown = sorted(map(str, set(options) - set(allowed)))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {short(unknown)}; "
+                         f"{'allowed: ' + ', '.join(allowed) if allowed else 'this environment takes none'}")
+    return options
 
 
 class TorsioRideEnv(RideFace, gym.Env):
@@ -251,6 +283,7 @@ class TorsioRideEnv(RideFace, gym.Env):
     # ------------------------------------------------------------------ gym API
     @blas_limited
     def reset(self, *, seed=None, options=None):
+        check_options(options)
         super().reset(seed=seed)
         check_spec_steps(self.spec, self.config)
         core = self.core
@@ -274,8 +307,7 @@ class TorsioRideEnv(RideFace, gym.Env):
         if self._st is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         core, st, a = self.core, self._st, self._a2
-        a1 = np.asarray(action, dtype=np.float32).reshape(1, core.nl)
-        check_action(a1)
+        a1 = as_action(action, 1, core.nl)
         a[:] = a1  # the same batch path as the vector env, on the vehicle and its dummy row
         post = core.post_ok
         out, si = core.advance(st, a, check=not post)

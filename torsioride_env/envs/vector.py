@@ -11,7 +11,7 @@ from ._blas import blas_limited
 from ._common import RideFace, get_core, info_arrays, make_spaces, post_info, row_seeds, with_masks
 from .core import RideConfig
 from .sensing import preview_line, sensor_line
-from .torsioride import check_action, check_spec_steps
+from .torsioride import as_action, check_options, check_spec_steps
 
 
 class TorsioRideVectorEnv(RideFace, VectorEnv):
@@ -84,7 +84,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
         N = self.num_envs
         seeds = row_seeds(seed, N)
-        mask = None if options is None else options.get("reset_mask")
+        mask = check_options(options, ("reset_mask",)).get("reset_mask")
         if mask is None:
             rows = np.arange(N)
         else:
@@ -157,8 +157,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
             raise RuntimeError("call reset() before step()")
         core, st = self.core, self._st
         N = self.num_envs
-        actions = np.ascontiguousarray(actions, dtype=np.float32).reshape(N, core.nl)
-        check_action(actions)
+        actions = np.ascontiguousarray(as_action(actions, N, core.nl))
         if core.post_ok and not self._autoreset.any():  # the usual step: every vehicle, compiled bookkeeping
             return self._step_all(actions)
         reset_rows = np.nonzero(self._autoreset)[0]

@@ -7,5 +7,4 @@ gamma: {type: categorical, choices: [0.9, 0.95, 0.98, 0.99]}
 tau: {type: categorical, choices: [0.005, 0.01, 0.02, 0.05]}
 gradient_steps: {type: int, low: 1, high: 4}
 learning_starts: {type: categorical, choices: [1000, 5000, 10000, 20000]}
-actor_lr_scale: {type: float, low: 0.1, high: 1.0, log: true}  # the actor's step relative to the critic's (agents.learning.sb3.sac_class)
 policy_kwargs.net_arch: {type: categorical, choices: {small: [64, 64], medium: [256, 256], large: [400, 300]}}
