@@ -66,3 +66,12 @@ def number_option(value, name: str, low: float | None = None, high: float | None
     except (TypeError, ValueError) as e:
         return str(e)
     return None
+
+
+MAX_LINE = 2000  #: characters of one error line at most (the messages bound their echoes of input)
+
+
+def one_line(message) -> str:
+    """The first line of a message, at most :data:`MAX_LINE` characters (what a command line prints)."""
+    line = (str(message).splitlines() or [""])[0]
+    return line if len(line) <= MAX_LINE else line[:MAX_LINE] + "..."

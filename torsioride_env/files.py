@@ -76,17 +76,20 @@ def atomic_write(path, data: bytes | str) -> None:
 
 
 def check_writable(path, what: str = "output") -> str | None:
-    """The one-line reason why ``path`` cannot be written, or None (nothing is created)."""
+    """The one-line reason why ``path`` cannot be written, or None.  The folder is probed with a
+    temporary file (removed at once), so a read-only file system is seen as well as permissions."""
     p = Path(path)
     parent = p.resolve().parent
     if p.is_dir():
         return f"cannot write {what} {str(path)!r}: it is a folder"
     if not parent.is_dir():
         return f"cannot write {what} {str(path)!r}: folder {str(parent)!r} does not exist"
-    if not os.access(parent, os.W_OK | os.X_OK):
-        return f"cannot write {what} {str(path)!r}: folder {str(parent)!r} is not writable"
-    if p.exists() and not os.access(p, os.W_OK) and not os.access(parent, os.W_OK):
-        return f"cannot write {what} {str(path)!r}: permission denied"
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".probe", dir=parent)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as e:
+        return f"cannot write {what} {str(path)!r}: {_reason(e)}"
     return None
 
 

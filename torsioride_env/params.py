@@ -23,6 +23,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
+from .files import atomic_write
+
 AXLES = ("front", "rear")
 LOADS = ("unloaded", "loaded")
 
@@ -245,7 +247,7 @@ def write_param_file(path: str | Path, values: Mapping[str, float], sources: Map
             lo, hi = bounds[name]
             item += f", bounds = [{_fmt(lo)}, {_fmt(hi)}]"
         lines.append(item + " }")
-    Path(path).write_text("\n".join(lines) + "\n")
+    atomic_write(path, "\n".join(lines) + "\n")  # complete or absent (torsioride_env.files)
 
 
 def as_dict(p: VehicleParams) -> dict[str, Any]:

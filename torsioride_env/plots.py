@@ -10,10 +10,13 @@ each row repeating the reference, e.g. passive); the file type is the path's ext
 
 from __future__ import annotations
 
+import io
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+
+from .files import atomic_write
 
 WIDTH_IN = 7.0
 MIN_FONT_PT = 7.0
@@ -64,10 +67,13 @@ def check_format(path) -> str:
 
 
 def save(fig, path) -> Path:
-    """Write ``fig`` in the format of the extension of ``path``."""
+    """Write ``fig`` in the format of the extension of ``path``, atomically
+    (:func:`torsioride_env.files.atomic_write`: drawn in memory, then the file complete or absent)."""
     ext = check_format(path)
+    buf = io.BytesIO()
     with _style():
-        fig.savefig(path, format=ext[1:], dpi=PNG_DPI)
+        fig.savefig(buf, format=ext[1:], dpi=PNG_DPI)
+    atomic_write(path, buf.getvalue())
     return Path(path)
 
 

@@ -35,7 +35,6 @@ JSON: ``{"aggregate": {"iqm", "mean", "probability_of_improvement"}, "groups": {
 from __future__ import annotations
 
 import glob as globmod
-import json
 import re
 import time
 from pathlib import Path
@@ -44,6 +43,7 @@ import numpy as np
 
 from agents.benchmark.suites import STATS_SEED, run_controllers
 from agents.evaluation import stats
+from agents.evaluation.outputs import write_json
 from agents.learning.policies import load_policy
 from agents.runs.files import read_json
 
@@ -161,23 +161,23 @@ def format_aggregate(res: dict) -> str:
     return "\n".join(lines)
 
 
-def main_aggregate(args, names, base: dict, seeds: list[int], design, log) -> int:
-    """``evaluate.py --runs ... --aggregate``."""
-    if args.policy is not None or args.grid is not None:
+def main_aggregate(spec, names, log) -> int:
+    """``evaluate.py --runs ... --aggregate`` of an :class:`agents.evaluation.spec.EvaluationSpec`."""
+    if spec.policy is not None or spec.grid is not None:
         raise ValueError("--aggregate does not combine with --policy or --grid")
-    groups = expand_runs(args.runs)
+    base, seeds, design = spec.env_kwargs, spec.seeds, spec.design
+    groups = expand_runs(list(spec.runs))
     t0 = time.perf_counter()
     log(f"aggregate: {', '.join(f'{g} ({len(p)} runs)' for g, p in groups.items())} + {', '.join(names)}, "
         f"{len(seeds)} terrains")
-    per = evaluate_groups(groups, names, base, seeds, design, args.trust_pickle, log)
-    res = aggregate(per, groups, args.baseline)
-    print(f"TorsioRide-v0 axle={args.axle} load={base.get('load')}, {len(seeds)} evaluation terrains "
+    per = evaluate_groups(groups, names, base, seeds, design, spec.trust_pickle, log)
+    res = aggregate(per, groups, spec.baseline)
+    print(f"TorsioRide-v0 axle={spec.axle} load={base.get('load')}, {len(seeds)} evaluation terrains "
           f"(seeds {seeds[0]}..{seeds[-1]})")
     print(format_aggregate(res))
-    if args.json:
-        res["config"] = {"axle": args.axle, "env_kwargs": base, "terrain_seeds": seeds, "episodes": len(seeds),
-                         "design": design, "baseline": args.baseline, "wall_s": round(time.perf_counter() - t0, 1),
-                         "score": "1 - A8 / A8_passive"}
-        Path(args.json).write_text(json.dumps(res, indent=2, default=float))
-        print(f"wrote {args.json}")
+    if spec.json:
+        res["config"] = spec.to_record(baseline=spec.baseline, wall_s=round(time.perf_counter() - t0, 1),
+                                       score="1 - A8 / A8_passive")
+        write_json(spec.json, res)
+        print(f"wrote {spec.json}")
     return 0

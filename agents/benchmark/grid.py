@@ -42,13 +42,13 @@ JSON: ``{"grid": [{"cell": {...}, "controllers": {name: the per-controller block
 from __future__ import annotations
 
 import itertools
-import json
 import sys
 import time
 from pathlib import Path
 
 from agents.benchmark.suites import controller_results, policy_env_overrides, run_controllers
 from agents.evaluation import stats
+from agents.evaluation.outputs import write_json
 from agents.learning.policies import load_policy
 from agents.runs.files import MAX_JSON_BYTES, RunFileError
 from agents.runs.yamlfile import load_yaml
@@ -204,22 +204,24 @@ def format_grid(grid: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main_grid(args, names, base: dict, seeds: list[int], design, log) -> int:
-    """``evaluate.py --grid``: run, print the table, write the JSON."""
-    cells = read_cells(args.grid)
-    log(f"grid: {len(cells)} cells x {len(names) + (args.policy is not None)} controllers x {len(seeds)} terrains, "
-        f"axle={args.axle}")
+def main_grid(spec, names, log) -> int:
+    """``evaluate.py --grid`` of an :class:`agents.evaluation.spec.EvaluationSpec`: run, print the
+    table, write the JSON (atomically)."""
+    base, seeds, design = spec.env_kwargs, spec.seeds, spec.design
+    cells = read_cells(spec.grid)
+    log(f"grid: {len(cells)} cells x {len(names) + (spec.policy is not None)} controllers x {len(seeds)} terrains, "
+        f"axle={spec.axle}")
     t0 = time.perf_counter()
-    policy = None if args.policy is None else (args.policy, args.axle, base.get("load", "unloaded"))
-    grid = run_grid(names, base, cells, seeds, design, jobs=args.jobs, log=log, policy=policy)
-    ref = getattr(args, "versus", None) or ("lqg" if "lqg" in names else None)
-    if args.policy is not None and ref is not None:
+    policy = None if spec.policy is None else (spec.policy, spec.axle, base.get("load", "unloaded"))
+    grid = run_grid(names, base, cells, seeds, design, jobs=spec.jobs, log=log, policy=policy)
+    ref = getattr(spec, "versus", None) or ("lqg" if "lqg" in names else None)
+    if spec.policy is not None and ref is not None:
         if ref not in names:
             raise ValueError(f"--versus {ref!r} is not among the controllers")
         for g in grid:
             g["policy_vs"] = {"reference": ref, **versus(g["controllers"], "policy", ref)}
     wall = time.perf_counter() - t0
-    print(f"TorsioRide-v0 generalisation grid, axle={args.axle}, {len(seeds)} terrains (seeds {seeds[0]}..{seeds[-1]}), "
+    print(f"TorsioRide-v0 generalisation grid, axle={spec.axle}, {len(seeds)} terrains (seeds {seeds[0]}..{seeds[-1]}), "
           f"controllers designed on: {design}")
     print(format_grid(grid))
     if grid and "policy_vs" in grid[0]:
@@ -232,11 +234,9 @@ def main_grid(args, names, base: dict, seeds: list[int], design, log) -> int:
                   f"{v['mean']:+7.2f} [{v['ci'][0]:+.2f}, {v['ci'][1]:+.2f}]  {v['verdict']}")
         print(f"policy beats {ref} in {wins} of {len(grid)} cells (interval below 0)")
     print(f"{len(cells)} cells in {wall:.0f} s")
-    if args.json:
-        config = {"axle": args.axle, "env_kwargs": base, "terrain_seeds": seeds, "episodes": len(seeds),
-                  "design": design, "cells": cells, "wall_s": round(wall, 1), "jobs": args.jobs,
-                  "policy": args.policy}
-        Path(args.json).write_text(json.dumps({"grid": grid, "config": config}, indent=2, default=float))
-        print(f"wrote {args.json}")
+    if spec.json:
+        config = spec.to_record(cells=cells, wall_s=round(wall, 1), jobs=spec.jobs)
+        write_json(spec.json, {"grid": grid, "config": config})
+        print(f"wrote {spec.json}")
     sys.stdout.flush()
     return 0

@@ -17,26 +17,26 @@ SHA-256 manifest of the shipped agents); pickled files are refused unless --trus
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
-from pathlib import Path
 
 from agents.benchmark.aggregate import main_aggregate
 from agents.benchmark.grid import main_grid
 from agents.benchmark.suites import POLICY_ENV_KEYS, controller_results, policy_env_overrides, run_controllers  # noqa: F401 (POLICY_ENV_KEYS re-exported)
 from agents.benchmark.yardsticks import add_bound, track_label, yardstick_report
-from agents.evaluation.design import parse_design
-from agents.evaluation.episodes import eval_seeds, format_table
+from agents.evaluation.episodes import format_table
 from agents.evaluation.outputs import check_paths, write_requested
+from agents.evaluation.spec import EvaluationSpec
 from agents.learning.policies import load_policy
 from agents.runs.errors import AgentError
 from agents.runs.files import RunFileError
 from torsioride_env import paper
+from torsioride_env.checks import number_option, one_line, short
 from torsioride_env.control.registry import BUILTIN
 from torsioride_env.envs.config import AXLES  # the environment's own lists
 from torsioride_env.params import LOADS
 from torsioride_env.sb3 import EVAL_SEED_BASE
+
+MAX_EPISODES = 10_000  #: evaluation terrains at most (every controller's per-terrain records are kept)
 
 
 def parse_args(argv, prog: str = "torsioride-evaluate"):
@@ -58,7 +58,8 @@ def parse_args(argv, prog: str = "torsioride-evaluate"):
     p.add_argument("--bound-seconds", type=float, default=None,
                    help="L-BFGS-B seconds per terrain of the 'bound' controller (default 40)")
     p.add_argument("--seed", type=int, default=0, help="offset of the evaluation terrain seeds (10000 + seed + k)")
-    p.add_argument("--episodes", type=int, default=16, help="number of evaluation terrains (default 16)")
+    p.add_argument("--episodes", type=int, default=16,
+                   help=f"number of evaluation terrains (default 16, at most {MAX_EPISODES})")
     p.add_argument("--episode-s", type=float, default=None, help="episode length in s (default: the env's)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the results as JSON")
     p.add_argument("--plot", default=None, metavar="PATH.{pdf,svg,png}",
@@ -88,8 +89,8 @@ def _check_args(args) -> str | None:
         return f"unknown axle {args.axle!r}; choose from {', '.join(AXLES)}"
     if args.load not in LOADS:
         return f"unknown load {args.load!r}; choose from {', '.join(LOADS)}"
-    if args.episodes < 1:
-        return f"--episodes must be >= 1, got {args.episodes}"
+    if not 1 <= args.episodes <= MAX_EPISODES:
+        return f"--episodes must be in [1, {MAX_EPISODES}] (terrains; the results grow with them), got {args.episodes}"
     if not (0 <= EVAL_SEED_BASE + args.seed and EVAL_SEED_BASE + args.seed + args.episodes <= 2**32):
         return (f"--seed must be >= {-EVAL_SEED_BASE} (terrain seeds {EVAL_SEED_BASE} + SEED + k are "
                 f"non-negative 32-bit integers), got {args.seed}")
@@ -99,9 +100,11 @@ def _check_args(args) -> str | None:
         return "--aggregate needs --runs GLOB and --runs needs --aggregate"
     if args.baseline is not None and not args.aggregate:
         return "--baseline applies to --aggregate only"
-    for name, v in (("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)):
-        if v is not None and not (math.isfinite(v) and v > 0):
-            return f"{name} must be a finite number > 0, got {v}"
+    for name, v in (("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s),
+                    ("--bound-seconds", args.bound_seconds)):
+        err = number_option(v, name, 0, low_open=True)
+        if err:
+            return err
     return None
 
 
@@ -110,7 +113,7 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
 
     def fail(msg: str, code: int = 2) -> int:
-        print(f"{prog}: error: {msg}", file=sys.stderr)
+        print(f"{prog}: error: {one_line(msg)}", file=sys.stderr)
         return code
 
     if "--paper" in argv:
@@ -122,25 +125,34 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
     known = BUILTIN + ("bound",)  # (the non-causal yardstick: agents.benchmark.yardsticks)
     names: list[str] = []
     for c in args.controller or []:
-        names += [s.strip() for s in c.split(",") if s.strip()]
+        given = [s.strip() for s in c.split(",") if s.strip()]
+        if not given:
+            return fail(f"--controller {short(c)} names no controller; choose from {', '.join(known)}")
+        names += given
     for n in names:
         if n not in known:
-            return fail(f"unknown controller {n!r}; choose from {', '.join(known)} (or --policy PATH)")
+            return fail(f"unknown controller {short(n)}; choose from {', '.join(known)} (or --policy PATH)")
     if args.all or (not names and args.policy is None):
         names = [n for n in known if n not in ("mpc", "bound")] + [n for n in names if n in ("mpc", "bound")]
     if "passive" not in names:
         names.insert(0, "passive")
     names = list(dict.fromkeys(names))
-    err = check_paths(args)
+    try:
+        spec = EvaluationSpec.from_args(args)  # built once, passed down
+    except ValueError as e:
+        return fail(str(e))
+    err = check_paths(spec)  # every output path, before any episode runs
     if err:
         return fail(err)
+    if spec.aggregate and not (args.controller or args.all):
+        names = ["passive"]  # (the seed groups against the reference only)
     try:
         import torch
         from threadpoolctl import threadpool_limits
 
         torch.set_num_threads(1)  # tiny networks: more threads only add overhead
         with threadpool_limits(limits=1, user_api="blas"):  # the env's small products: 1 BLAS thread
-            return evaluate(args, names, prog)
+            return evaluate(spec, names, prog)
     except KeyboardInterrupt:
         return fail("interrupted", 130)
     except Exception as e:  # noqa: BLE001 - user-facing: one line, no traceback
@@ -149,47 +161,33 @@ def main(argv=None, prog: str = "torsioride-evaluate") -> int:
         raise
 
 
-def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
-
-    base = {"axle": args.axle, "load": args.load}
-    if args.speed_kmh is not None:
-        base["speed_kmh"] = args.speed_kmh
-    if args.episode_s is not None:
-        base["episode_s"] = args.episode_s
-    seeds = eval_seeds(args.episodes, args.seed)
-    design = parse_design(args.design)
+def evaluate(spec: EvaluationSpec, names, prog: str = "torsioride-evaluate") -> int:
+    """Run the evaluation ``spec`` describes on the controllers ``names``; the exit status."""
+    base, seeds, design = spec.env_kwargs, spec.seeds, spec.design
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731 - progress on stderr
-    if args.aggregate:
-        return main_aggregate(args, names if (args.controller or args.all) else ["passive"], base, seeds, design, log)
-    if args.grid is not None:
-        return main_grid(args, names, base, seeds, design, log)
-    policy = load_policy(args.policy, args.axle, args.load, trust_pickle=args.trust_pickle) if args.policy else None
+    if spec.aggregate:
+        return main_aggregate(spec, names, log)
+    if spec.grid is not None:
+        return main_grid(spec, names, log)
+    policy = load_policy(spec.policy, spec.axle, spec.load, trust_pickle=spec.trust_pickle) if spec.policy else None
     if policy is not None and policy_env_overrides(policy):
         print(f"{prog}: note: the policy runs with its training settings {policy_env_overrides(policy)}", file=sys.stderr)
     want_bound = "bound" in names
-    record = args.plot is not None or args.export_signals is not None
+    record = spec.plot is not None or spec.export_signals is not None
     run = run_controllers([n for n in names if n != "bound"], base, seeds, policy, design, record_seat=record,
-                          jobs=args.jobs, log=log, track=args.obs, record_schedules=want_bound)
-    bound_record = add_bound(run, base, args.obs, seeds, args.bound_seconds, log) if want_bound else None
+                          jobs=spec.jobs, log=log, track=spec.track, record_schedules=want_bound)
+    bound_record = add_bound(run, base, spec.track, seeds, spec.bound_seconds, log) if want_bound else None
     results = controller_results(run)
     if bound_record is not None:
         results["bound"]["bound"] = bound_record
     tracks = dict(run.get("obs_modes", {}))
-    c = run["config"]  # the environment's validated configuration
-    config = {"axle": args.axle, "load": args.load, "speed_kmh": c.speed_kmh,
-              "episodes": args.episodes, "seeds": seeds, "terrain_seeds": seeds, "env_kwargs": base,
-              "episode_s": c.episode_s, "control_period": c.control_period, "actuator_lag": c.actuator_lag,
-              "ct_range": c.ct_range, "envs": run["envs"], "policy": args.policy, "design": design,
-              "statistics": STATISTICS_NOTE}
-    print(f"TorsioRide-v0 axle={args.axle} load={args.load}, {args.episodes} evaluation terrains "
-          f"(seeds {seeds[0]}..{seeds[-1]}), track {track_label(args.obs)}")
-    print(yardstick_report(results, tracks, config, args.obs, format_table))
-    if args.json:
-        Path(args.json).write_text(json.dumps({"controllers": results, "config": config}, indent=2, default=float))
-        print(f"wrote {args.json}")
-    write_requested(args, {"episodes": run["episodes"], "meta": run["meta"], "signals": run["signals"]},
-                    seeds, config, prog)
-    return 0
+    config = spec.to_record(run["config"], envs=run["envs"], statistics=STATISTICS_NOTE)
+    print(f"TorsioRide-v0 axle={spec.axle} load={spec.load}, {spec.episodes} evaluation terrains "
+          f"(seeds {seeds[0]}..{seeds[-1]}), track {track_label(spec.track)}")
+    print(yardstick_report(results, tracks, config, spec.track, format_table))
+    errors = write_requested(spec, {"episodes": run["episodes"], "meta": run["meta"], "signals": run["signals"]},
+                             config, prog, doc={"controllers": results, "config": config})
+    return 1 if errors else 0
 
 
 #: what the statistics of the JSON are (written into its config)

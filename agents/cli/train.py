@@ -27,6 +27,7 @@ from agents.learning.launch import check_numbers, check_writable, pinned, run_on
 from agents.learning.multirun import run_many
 from agents.runs.errors import AgentError
 from agents.runs.files import Interrupted, RunFileError
+from torsioride_env.checks import one_line
 
 
 def parse_args(argv, prog: str = "torsioride-train"):
@@ -48,6 +49,9 @@ def parse_args(argv, prog: str = "torsioride-train"):
     p.add_argument("--overwrite", action="store_true", help="replace the run files of an existing --out folder")
     p.add_argument("--save-replay-buffer", action="store_true",
                    help="SAC/TD3: save the replay buffer (replay_buffer.npz, large) so --resume continues with it")
+    p.add_argument("--drop-replay-buffer", action="store_true",
+                   help="with --resume: continue with an empty replay buffer and delete the saved one (default: a "
+                        "saved buffer is loaded and kept up to date)")
     p.add_argument("--trust-pickle", action="store_true",
                    help="--resume an old-format (pickle) run folder: convert it first (agents.learning.convert)")
     p.add_argument("--episode-s", type=float, default=None, help="episode length in s (default: the env's)")
@@ -74,7 +78,7 @@ def main(argv=None, prog: str = "torsioride-train") -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
 
     def fail(msg: str, code: int = 2) -> int:
-        print(f"{prog}: error: {msg}", file=sys.stderr)
+        print(f"{prog}: error: {one_line(msg)}", file=sys.stderr)
         return code
 
     args = parse_args(argv, prog)

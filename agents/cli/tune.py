@@ -27,7 +27,7 @@ from agents.learning.search_space import check_against, grid, load_search_space
 from agents.learning.tuning import PRUNERS, SAMPLERS, TuneSettings, load_study, write_report
 from agents.runs.errors import AgentError
 from agents.runs.files import Interrupted, RunFileError
-from torsioride_env.checks import number_option
+from torsioride_env.checks import number_option, one_line
 from torsioride_env.envs.config import AXLES
 from torsioride_env.params import LOADS
 
@@ -139,7 +139,7 @@ def main(argv=None, prog: str = "torsioride-tune") -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
 
     def fail(msg: str, code: int = 2) -> int:
-        print(f"{prog}: error: {msg}", file=sys.stderr)
+        print(f"{prog}: error: {one_line(msg)}", file=sys.stderr)
         return code
 
     args = parse_args(argv, prog)

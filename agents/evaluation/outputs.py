@@ -33,13 +33,17 @@ an episode's exported signal is the ``rms_w_*`` / ``rms_u_*`` of that terrain in
 from __future__ import annotations
 
 import csv
+import io
+import json
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from agents.evaluation.episodes import AXES
 from torsioride_env.control.face import env_config
+from torsioride_env.files import atomic_write, check_writable, write_all
 from torsioride_env.plots import check_format, seat_figures
 
 SIGNAL_FORMATS = (".npz", ".mat", ".csv")
@@ -61,13 +65,19 @@ def metric_rows(episodes: dict, ident: dict) -> list[dict]:
     return rows
 
 
+def write_json(path, doc) -> None:
+    """``doc`` as indented JSON, atomically (numpy scalars as floats)."""
+    atomic_write(path, json.dumps(doc, indent=2, default=float))
+
+
 def write_csv(path, rows: list[dict]) -> None:
-    """Rows (dicts) as CSV; the columns are the union of the rows' keys in first-seen order."""
+    """Rows (dicts) as CSV, atomically; the columns are the union of the rows' keys in first-seen order."""
     cols = list(dict.fromkeys(k for r in rows for k in r))
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=cols)
-        w.writeheader()
-        w.writerows(rows)
+    fh = io.StringIO(newline="")
+    w = csv.DictWriter(fh, fieldnames=cols)
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write(path, fh.getvalue())
 
 
 def signal_set(res_signals: dict, seeds: list[int], control_period: float, links) -> dict:
@@ -99,10 +109,10 @@ def write_signals(path, sets: dict) -> None:
     if ext not in SIGNAL_FORMATS:
         raise ValueError(f"--export-signals: unknown format {path.suffix!r}; use one of {', '.join(SIGNAL_FORMATS)}")
     names = list(sets)
+    buf = io.BytesIO()  # written whole, then atomically
     if ext == ".npz":
         arrays = {f"{n}/{k}": v for n, s in sets.items() for k, v in s.items()}
-        with open(path, "wb") as fh:  # (an open file: np.savez would append .npz to other names)
-            np.savez_compressed(fh, controllers=np.array(names), axes=np.array(AXES), **arrays)
+        np.savez_compressed(buf, controllers=np.array(names), axes=np.array(AXES), **arrays)
     elif ext == ".mat":
         from scipy.io import savemat
 
@@ -110,90 +120,98 @@ def write_signals(path, sets: dict) -> None:
         doc = {matlab_name(n, taken): s for n, s in sets.items()}
         units = ("t: s; seat_acc, seat_weighted, seat_unweighted: m/s^2 (x, y, z), rad/s^2 (roll, pitch); "
                  "ct_applied: N m s/rad; arrays (terrain, time, axis)")
-        savemat(path, {**doc, "controllers": np.array(names, dtype=object), "axes": np.array(AXES, dtype=object),
-                       "units": units}, do_compression=True)
+        savemat(buf, {**doc, "controllers": np.array(names, dtype=object), "axes": np.array(AXES, dtype=object),
+                      "units": units}, do_compression=True)
     else:
-        _write_signal_csv(path, sets)
+        text = io.StringIO(newline="")
+        _write_signal_csv(text, sets)
+        buf.write(text.getvalue().encode("utf-8"))
+    atomic_write(path, buf.getvalue())
 
 
-def _write_signal_csv(path: Path, sets: dict) -> None:
+def _write_signal_csv(fh, sets: dict) -> None:
     prefix = {"seat_acc": "acc", "seat_weighted": "aw", "seat_unweighted": "au"}
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        head_done = False
-        for name, s in sets.items():
-            keys = [k for k in _SIGNALS if k in s]
-            if not head_done:
-                head = ["controller", "seed", "t"]
-                for k in keys:
-                    head += ([f"{prefix[k]}_{a}" for a in AXES] if k in prefix else [f"ct_link{i}" for i in s["links"]])
-                w.writerow(head)
-                head_done = True
-            for e, seed in enumerate(s["seeds"]):
-                block = np.hstack([s[k][e] for k in keys])
-                for t, row in zip(s["t"], block):
-                    w.writerow([name, int(seed), repr(float(t))] + [repr(float(x)) for x in row])
+    w = csv.writer(fh)
+    head_done = False
+    for name, s in sets.items():
+        keys = [k for k in _SIGNALS if k in s]
+        if not head_done:
+            head = ["controller", "seed", "t"]
+            for k in keys:
+                head += ([f"{prefix[k]}_{a}" for a in AXES] if k in prefix else [f"ct_link{i}" for i in s["links"]])
+            w.writerow(head)
+            head_done = True
+        for e, seed in enumerate(s["seeds"]):
+            block = np.hstack([s[k][e] for k in keys])
+            for t, row in zip(s["t"], block):
+                w.writerow([name, int(seed), repr(float(t))] + [repr(float(x)) for x in row])
 
 
-def check_paths(args) -> str | None:
-    """The one-line error of an output path that cannot be written (missing folder, unknown
-    format), or None; checked before anything runs."""
-
-    for opt in ("json", "plot", "csv", "export_signals"):
-        path = getattr(args, opt, None)
-        if path is None:
-            continue
-        parent = Path(path).resolve().parent
-        if not parent.is_dir():
-            return f"cannot write {path!r}: folder {str(parent)!r} does not exist"
-    if getattr(args, "export_signals", None) is not None and Path(args.export_signals).suffix.lower() not in SIGNAL_FORMATS:
-        return (f"--export-signals: unknown format {Path(args.export_signals).suffix or '(none)'!r} of "
-                f"{args.export_signals!r}; use {', '.join(SIGNAL_FORMATS)}")
-    if getattr(args, "plot", None) is not None:
+def check_paths(spec) -> str | None:
+    """The one-line error of an output path of ``spec`` (an :class:`agents.evaluation.spec.EvaluationSpec`)
+    that cannot be written (missing or read-only folder, a folder in its place, unknown format), or
+    None; checked before any episode runs."""
+    outputs = spec.outputs()
+    for opt, path in outputs.items():
+        err = check_writable(path, f"--{opt.replace('_', '-')}")
+        if err:
+            return err
+    sig = outputs.get("export_signals")
+    if sig is not None and Path(sig).suffix.lower() not in SIGNAL_FORMATS:
+        return (f"--export-signals: unknown format {Path(sig).suffix or '(none)'!r} of "
+                f"{sig!r}; use {', '.join(SIGNAL_FORMATS)}")
+    if outputs.get("plot") is not None:
         try:
-            check_format(args.plot)
+            check_format(outputs["plot"])
         except ValueError as e:
             return f"--plot: {e}"
     return None
 
 
-def run_meta(venv, args) -> dict:
+def run_meta(venv, track: str | None = None) -> dict:
     """What the files need to know of a controller's environment: ``ident`` (the identifying CSV
-    columns), ``control_period`` (s) and ``links`` (suspended links, 0-3)."""
+    columns; ``track``: a sensing-track column ``obs``), ``control_period`` (s) and ``links``
+    (suspended links, 0-3)."""
 
     face = env_config(venv)
     c = face.config
     ident = {"axle": c.axle, "load": c.load, "obs_mode": c.obs_mode}
-    if getattr(args, "obs", None) is not None:  # a sensing track, where the command line has one
-        ident["obs"] = args.obs
+    if track is not None:
+        ident["obs"] = track
     ident.update(speed_kmh=c.speed_kmh, episode_s=c.episode_s)
     return {"ident": ident, "control_period": float(c.control_period), "links": tuple(face.links)}
 
 
-def write_requested(args, run: dict, seeds: list[int], config: dict, prog: str) -> None:
-    """Write the ``--csv``, ``--export-signals`` and ``--plot`` files the command line asks for.
+def write_requested(spec, run: dict, config: dict, prog: str, doc: dict | None = None) -> list[str]:
+    """Write the ``--json`` (``doc``), ``--csv``, ``--export-signals`` and ``--plot`` files ``spec``
+    asks for, each atomically; a failing one does not stop the others.  Returns the one-line errors.
     ``run``: {"episodes": {controller: run_episodes(...)["episodes"]}, "meta": {controller:
     :func:`run_meta`}, "signals": {controller: run_episodes(..., record_seat=True)["signals"]}}."""
-    import sys
+    episodes, meta, seeds = run["episodes"], run["meta"], spec.seeds
+    jobs = []
 
-    episodes, meta = run["episodes"], run["meta"]
-    if getattr(args, "csv", None):
+    def wrote(path, fn, note=""):
+        def write():
+            fn(path)
+            print(f"wrote {path}{note}")
+        jobs.append((path, write))
+
+    if spec.json is not None and doc is not None:
+        wrote(spec.json, lambda p: write_json(p, doc))
+    if spec.csv:
         rows = metric_rows(episodes, {n: m["ident"] for n, m in meta.items()})
-        write_csv(args.csv, rows)
-        print(f"wrote {args.csv} ({len(rows)} rows: {len(episodes)} controllers x {len(seeds)} terrains)")
-    if not (getattr(args, "export_signals", None) or getattr(args, "plot", None)):
-        return
-    signals = {n: signal_set(s, seeds, meta[n]["control_period"], meta[n]["links"])
-               for n, s in (run.get("signals") or {}).items()}
-    if not signals:
-        print(f"{prog}: warning: the environment reports no seat signals; no --plot / --export-signals file",
-              file=sys.stderr)
-        return
-    if getattr(args, "export_signals", None):
-        write_signals(args.export_signals, signals)
-        print(f"wrote {args.export_signals}")
-    if getattr(args, "plot", None):
-
-        title = f"axle={config['axle']}, {config['load']}, {config['speed_kmh']:g} km/h"
-        for p in seat_figures(signals, args.plot, title):
-            print(f"wrote {p}")
+        wrote(spec.csv, lambda p: write_csv(p, rows),
+              f" ({len(rows)} rows: {len(episodes)} controllers x {len(seeds)} terrains)")
+    if spec.export_signals or spec.plot:
+        signals = {n: signal_set(s, seeds, meta[n]["control_period"], meta[n]["links"])
+                   for n, s in (run.get("signals") or {}).items()}
+        if not signals:
+            print(f"{prog}: warning: the environment reports no seat signals; no --plot / --export-signals file",
+                  file=sys.stderr)
+        else:
+            if spec.export_signals:
+                wrote(spec.export_signals, lambda p: write_signals(p, signals))
+            if spec.plot:
+                title = f"axle={config['axle']}, {config['load']}, {config['speed_kmh']:g} km/h"
+                jobs.append((spec.plot, lambda: [print(f"wrote {p}") for p in seat_figures(signals, spec.plot, title)]))
+    return write_all(jobs, log=lambda m: print(f"{prog}: error: {m}", file=sys.stderr))

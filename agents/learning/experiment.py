@@ -72,6 +72,16 @@ RUN_FILES = ("config.json", "progress.json", "model.zip", "vecnormalize.json", "
              "vecnormalize.pkl", "best_vecnormalize.pkl", "replay_buffer.pkl")
 
 
+def remove_stale_temporaries(folder: Path) -> None:
+    """Delete the temporary files a killed save left (``.NAME.*.tmp`` of the run files)."""
+    for name in RUN_FILES:
+        for tmp in folder.glob(f".{name}.*.tmp"):
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
+
+
 @dataclass
 class TrainOptions:
     """What the command line gathers (None: from the hyperparameter file or the resumed run)."""
@@ -93,6 +103,8 @@ class TrainOptions:
     final_episodes: int = 4
     progress_bar: bool = True
     save_replay_buffer: bool = False
+    #: with ``resume``: delete the replay buffer the run saved instead of keeping it up to date
+    drop_replay_buffer: bool = False
     trust_pickle: bool = False
     command: str = ""
     resume_cfg: dict = field(default_factory=dict)
@@ -204,6 +216,7 @@ class ExperimentManager:
         for name in RUN_FILES:
             if (self.out / name).is_file():
                 (self.out / name).unlink()
+        remove_stale_temporaries(self.out)
         if (self.out / "tb").is_dir():
             shutil.rmtree(self.out / "tb")
 
@@ -257,12 +270,17 @@ class ExperimentManager:
             cfg = read_json(self.out / "config.json", "run configuration")
         if not (self.out / "model.zip").is_file():
             raise AgentError(f"--resume {self.out}: no model.zip (not a run folder, or nothing was saved)")
+        if not (self.out / "progress.json").is_file():  # progress.json is written last: the save is complete
+            raise AgentError(f"--resume {self.out}: no complete save (progress.json is missing: the run stopped "
+                             f"during its first save); start it again with --overwrite")
+        remove_stale_temporaries(self.out)
         self.progress = read_json(self.out / "progress.json", "run progress")
         try:
             done, target = int(self.progress["num_timesteps"]), int(self.progress["target_timesteps"])
             float(self.progress["best_mean_reward"])
         except (KeyError, TypeError, ValueError) as e:
             raise AgentError(f"corrupt run progress {self.out / 'progress.json'}: {e}") from None
+        self.buffer_at_start = self.progress.get("replay_buffer")
         self.config = cfg
         if not isinstance(cfg.get("hyperparams"), dict):
             raise AgentError(f"corrupt run configuration {self.out / 'config.json'}: no 'hyperparams' mapping")
@@ -320,7 +338,10 @@ class ExperimentManager:
 
     def _restore_replay_buffer(self) -> None:
         rec = self.progress.get("replay_buffer")
-        if rec and hasattr(self.model, "replay_buffer"):
+        if rec and self.opts.drop_replay_buffer:
+            print("note: resuming with an empty replay buffer (--drop-replay-buffer: the saved one is deleted "
+                  "at the next save)", file=sys.stderr)
+        elif rec and hasattr(self.model, "replay_buffer"):
             load_replay_buffer(self.model.replay_buffer, self.out / rec["file"], rec)
             print(f"resumed with the replay buffer ({rec['size']} transitions per vehicle)", flush=True)
         elif hasattr(self.model, "replay_buffer"):
@@ -391,6 +412,13 @@ class ExperimentManager:
                 f"{', randomised vehicles (validation: nominal)' if c.get('randomize') else ''}, "
                 f"recipe {c.get('hyperparams_file') or 'default'}")
 
+    def keep_buffer(self) -> bool:
+        """Whether a save writes the replay buffer: asked for, or kept up to date on resuming a run
+        that saved one (unless ``drop_replay_buffer``)."""
+        o = self.opts
+        resumed_with = o.resume and bool(getattr(self, "buffer_at_start", None))
+        return o.save_replay_buffer or (resumed_with and not o.drop_replay_buffer)
+
     def write_progress(self, complete: bool) -> None:
         p = self.progress
         p.update(num_timesteps=int(self.model.num_timesteps), n_updates=int(getattr(self.model, "_n_updates", 0)),
@@ -420,7 +448,7 @@ class ExperimentManager:
             save_model(m, out / "best_model.zip")
             if vn is not None:
                 save_vecnormalize(vn, out / "best_vecnormalize.json")
-        if self.opts.save_replay_buffer and hasattr(m, "replay_buffer"):
+        if self.keep_buffer() and hasattr(m, "replay_buffer"):
             self.progress["replay_buffer"] = save_replay_buffer(m.replay_buffer, out / "replay_buffer.npz")
         else:
             self.progress.pop("replay_buffer", None)

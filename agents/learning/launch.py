@@ -3,7 +3,6 @@ anything is written, thread pinning, and one run (SB3 experiment or ES)."""
 
 from __future__ import annotations
 
-import math
 import os
 import shlex
 import sys
@@ -13,23 +12,20 @@ from agents.learning.es import main_train
 from agents.learning.experiment import TrainOptions, run
 from agents.learning.recipes import ALGOS
 from agents.runs.files import read_json
+from torsioride_env.checks import number_option
 from torsioride_env.envs.config import AXLES
 from torsioride_env.params import LOADS
 
 
 def check_numbers(args) -> str | None:
     """The first error among the numeric options of the command line, or None."""
-    for name, v in (("--n-envs", args.n_envs), ("--eval-episodes", args.eval_episodes),
-                    ("--final-episodes", args.final_episodes), ("--eval-freq", args.eval_freq),
-                    ("--threads", args.threads), ("--jobs", args.jobs)):
-        if v is not None and v < 1:
-            return f"{name} must be >= 1, got {v}"
-    if args.timesteps is not None and not (math.isfinite(args.timesteps) and 1 <= args.timesteps < 2**53):
-        return f"--timesteps must be a finite number >= 1, got {args.timesteps}"
-    for name, v in (("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)):
-        if v is not None and not (math.isfinite(v) and v > 0):
-            return f"{name} must be a finite number > 0, got {v}"
-    return None
+    checks = [number_option(v, name, 1) for name, v in (
+        ("--n-envs", args.n_envs), ("--eval-episodes", args.eval_episodes), ("--final-episodes", args.final_episodes),
+        ("--eval-freq", args.eval_freq), ("--threads", args.threads), ("--jobs", args.jobs))]
+    checks.append(number_option(args.timesteps, "--timesteps", 1, 2**53))
+    checks += [number_option(v, name, 0, low_open=True) for name, v in (("--speed-kmh", args.speed_kmh),
+                                                                        ("--episode-s", args.episode_s))]
+    return next((c for c in checks if c), None)
 
 
 def train_options(args, argv):
@@ -52,6 +48,8 @@ def train_options(args, argv):
                                 ("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)) if v is not None]
         if given:
             return None, f"--resume keeps the run's hyperparameters, environment and files: no {', '.join(given)}"
+    if getattr(args, "drop_replay_buffer", False) and not args.resume:
+        return None, "--drop-replay-buffer applies to --resume only"
     axle = args.axle or resume_cfg.get("axle", "both")
     algo = (args.algo or resume_cfg.get("algo", "sac")).lower()
     load = args.load or resume_cfg.get("load", "unloaded")
@@ -70,6 +68,7 @@ def train_options(args, argv):
                         speed_kmh=args.speed_kmh, episode_s=args.episode_s, eval_freq=args.eval_freq,
                         eval_episodes=args.eval_episodes, final_episodes=args.final_episodes,
                         progress_bar=not args.no_progress, save_replay_buffer=args.save_replay_buffer,
+                        drop_replay_buffer=bool(getattr(args, "drop_replay_buffer", False)),
                         trust_pickle=args.trust_pickle, command=cmd, resume_cfg=resume_cfg,
                         randomize=args.randomize), None
 

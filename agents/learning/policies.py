@@ -105,6 +105,42 @@ class ActionMap(_wrappers.ActionMap):
         return self.action(u)
 
 # ----------------------------------------------------------------------------- loaded policies
+def _layer_lists(arch) -> list[list]:
+    """The layer-width lists of an SB3 ``net_arch`` (a list, ``dict(pi=..., qf=...)``, or a list holding such a dict)."""
+    if isinstance(arch, dict):
+        return [v for v in arch.values() if isinstance(v, list)]
+    if isinstance(arch, list):
+        ints = [w for w in arch if not isinstance(w, dict)]
+        return [ints] + [v for d in arch if isinstance(d, dict) for v in _layer_lists(d)]
+    return []
+
+
+def check_architecture(recipe, obs_space, act_space, model_path) -> None:
+    """Refuse a policy whose configured network cannot be the one its archive holds, before the
+    network is built: every weight matrix of the configured layers (``policy_kwargs.net_arch``,
+    inputs and outputs included) must fit in the archive's ``policy.pth`` (4 bytes per weight)."""
+    import zipfile
+
+    arch = (recipe.algo_kwargs.get("policy_kwargs") or {}).get("net_arch") if recipe is not None else None
+    if arch is None:
+        return
+    try:
+        with zipfile.ZipFile(model_path) as zf:
+            stored = zf.getinfo("policy.pth").file_size
+    except (KeyError, OSError, zipfile.BadZipFile):
+        return  # (check_archive reports it)
+    n_in, n_out = int(np.prod(obs_space.shape)), int(np.prod(act_space.shape))
+    for widths in _layer_lists(arch):
+        if not all(isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in widths):
+            raise AgentError(f"policy {model_path}: net_arch {short(arch)} in its config.json holds a layer width "
+                             f"that is not a positive integer")
+        sizes = [n_in, *widths, n_out]
+        biggest = max(a * b for a, b in zip(sizes, sizes[1:]))
+        if 4 * biggest > stored:
+            raise AgentError(f"policy {model_path}: its config.json asks for layers {widths} ({biggest} weights in one "
+                             f"layer), more than its policy.pth holds ({stored} bytes); refused")
+
+
 class PolicyController(Controller):
     """An SB3 model as an obs -> action controller (deterministic, VecNormalize stats applied).
 
@@ -154,6 +190,7 @@ class PolicyController(Controller):
     def _load_safe(self):
         self.algo = self.config["algo"]
         obs_space, act_space = spaces_from_record(self.config["spaces"])
+        check_architecture(self.recipe, obs_space, act_space, self.model_path)  # before anything large is built
         model = build_model(self.config, _spaces_env(obs_space, act_space), inference=True, recipe=self.recipe)
         check_archive_data(self.model_path, model)
         restore_weights(model, self.model_path)

@@ -159,8 +159,13 @@ def check_base(name, where: str = "residual base") -> str:
     return name
 
 
+#: the same callbacks under the module path of earlier run records (agents.callbacks)
+CALLBACK_ALIASES = {f"agents.callbacks.{n.rpartition('.')[2]}": n for n in CALLBACKS}
+
+
 def check_callback(name) -> str:
-    """A callback named by a file: one of :data:`CALLBACKS`."""
+    """A callback named by a file: one of :data:`CALLBACKS` (or its earlier name, :data:`CALLBACK_ALIASES`)."""
+    name = CALLBACK_ALIASES.get(name, name) if isinstance(name, str) else name
     if name not in CALLBACKS:
         raise RecipeError(f"callback {short(name)} is not allowed; allowed: {', '.join(CALLBACKS)}")
     return name

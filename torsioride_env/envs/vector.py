@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -12,6 +14,36 @@ from ._common import RideFace, get_core, info_arrays, make_spaces, post_info, ro
 from .core import RideConfig
 from .sensing import preview_line, sensor_line
 from .torsioride import as_action, check_options, check_spec_steps
+
+#: memory one vehicle of the vector env needs, bytes (state, terrain blocks, filters; about 0.8 MB
+#: measured with the default settings, rounded up)
+VEHICLE_BYTES = 1_000_000
+
+
+def machine_memory() -> int | None:
+    """The machine's physical memory in bytes (the cgroup limit if lower), None if unknown."""
+    try:
+        total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None
+    try:
+        with open("/sys/fs/cgroup/memory.max") as fh:
+            limit = fh.read().strip()
+        if limit.isdigit():
+            total = min(total, int(limit))
+    except OSError:
+        pass
+    return total
+
+
+def check_memory(num_envs: int, memory: int | None = None) -> None:
+    """Refuse (ValueError, one line) a ``num_envs`` whose estimated memory, ``num_envs`` x
+    :data:`VEHICLE_BYTES`, exceeds the machine's (``memory``: bytes, default :func:`machine_memory`)."""
+    memory = machine_memory() if memory is None else memory
+    need = num_envs * VEHICLE_BYTES
+    if memory is not None and need > memory:
+        raise ValueError(f"num_envs={num_envs} needs about {need / 2**30:.1f} GiB ({VEHICLE_BYTES / 1e6:.0f} MB per "
+                         f"vehicle), more than this machine's {memory / 2**30:.1f} GiB; use fewer vehicles")
 
 
 class TorsioRideVectorEnv(RideFace, VectorEnv):
@@ -50,6 +82,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         if self.max_episode_steps is None and max_episode_steps is not None:
             self.max_episode_steps = int(max_episode_steps)
         self.num_envs = int(num_envs)
+        check_memory(self.num_envs)
         self.render_mode = None
         self.metadata = dict(self.metadata, render_fps=1.0 / self.config.control_period)
         self.core = get_core(self.config, kernel)

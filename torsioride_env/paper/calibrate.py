@@ -18,13 +18,16 @@ point :data:`X0`, with ``--warm`` the current parameter files and with ``--warm-
 points; ``--warm-spread S`` replaces the hypercube by normal perturbations (s.d. S) of the first
 warm point (a search around a known good set).
 
-Output: ``torsioride_env/data/{unloaded,loaded}.toml`` (``--out-dir``), ``docs/parameters.md``
-and ``docs/calibration_report.json`` (``--report``).  Units: SI.
+Output: ``unloaded.toml`` and ``loaded.toml`` in ``--out-dir`` (default ``runs/calibration``),
+the report ``calibration_report.json`` and ``parameters.md`` beside it (``--report``); the
+package's own parameter files (the shipped vehicle), ``docs/calibration_report.json`` and
+``docs/parameters.md`` only with ``--install``.  Every file is written atomically.  Units: SI.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import multiprocessing
 import os
@@ -36,6 +39,8 @@ import numpy as np
 from scipy.optimize import differential_evolution, least_squares, minimize
 from scipy.stats import qmc
 
+from torsioride_env.checks import number_option
+from torsioride_env.files import atomic_write, check_writable
 from torsioride_env.paper import report
 from torsioride_env.params import _data_dir, load_params
 
@@ -83,10 +88,10 @@ def _read_free(path: Path) -> dict[str, float]:
 
 
 def _save_state(path: Path, pop, energies, gen: int, elapsed: float, seed: int, nfev: int) -> None:
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, population=pop, energies=energies, generation=gen, elapsed=elapsed, seed=seed, nfev=nfev,
+    buf = io.BytesIO()
+    np.savez(buf, population=pop, energies=energies, generation=gen, elapsed=elapsed, seed=seed, nfev=nfev,
              names=np.array(vehicle.NAMES))
-    os.replace(tmp, path)
+    atomic_write(path, buf.getvalue())
 
 
 def _load_state(path: Path) -> dict:
@@ -171,6 +176,10 @@ def polish(u: np.ndarray, f: float, seconds: float, log, t_eval: float = 0.08) -
     return u, f, nfev + pr.nfev
 
 
+DEFAULT_OUT = Path("runs/calibration")  #: where a search writes its parameter files unless --install
+INSTALLED_REPORT = Path("docs/calibration_report.json")  #: the report of the shipped parameters
+
+
 def parse_args(argv):
     ap = argparse.ArgumentParser(prog="python -m torsioride_env.paper.calibrate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--budget-s", type=float, default=3600.0, help="wall-time budget of the search, s (default 3600)")
@@ -188,28 +197,48 @@ def parse_args(argv):
     ap.add_argument("--warm-spread", type=float, default=0.0, metavar="S",
                     help="initial population around the first warm point (normal, s.d. S in the unit cube) "
                          "instead of a Latin hypercube (default 0: hypercube)")
-    ap.add_argument("--out-dir", type=Path, default=None, help="folder for unloaded.toml / loaded.toml (default: package data)")
-    ap.add_argument("--report", type=Path, default=Path("docs/calibration_report.json"))
+    ap.add_argument("--out-dir", type=Path, default=None,
+                    help=f"folder for unloaded.toml / loaded.toml (default {DEFAULT_OUT}; never the package's own)")
+    ap.add_argument("--install", action="store_true",
+                    help="write the package's own parameter files (the shipped vehicle) and "
+                         f"{INSTALLED_REPORT} with docs/parameters.md")
+    ap.add_argument("--report", type=Path, default=None,
+                    help="report JSON, parameters.md beside it (default OUT_DIR/calibration_report.json; "
+                         f"with --install {INSTALLED_REPORT})")
     ap.add_argument("--report-only", action="store_true", help="no search: rewrite the report of the current parameter files")
     ap.add_argument("--from-best", type=Path, default=None, metavar="JSON",
                     help="no search: write the parameter files and the report from a saved best point (see --state)")
     ap.add_argument("--polish-s", type=float, default=0.0,
                     help="with --from-best: polish that point locally for this many seconds first")
     a = ap.parse_args(argv)
-    if a.budget_s <= 0 or a.workers < 1 or a.popsize < 2 or a.segment < 1 or a.generations < 1 or not 0 <= a.polish_share < 1 \
-            or not 0 <= a.warm_spread <= 1:
-        ap.error("need --budget-s > 0, --workers >= 1, --popsize >= 2, --segment >= 1, --generations >= 1, "
-                 "0 <= --polish-share < 1, 0 <= --warm-spread <= 1")
-    for p in (a.report.parent, a.state.parent):
-        if not p.exists():
-            ap.error(f"folder {p} does not exist")
+    checks = [number_option(a.budget_s, "--budget-s", 0, low_open=True), number_option(a.workers, "--workers", 1),
+              number_option(a.popsize, "--popsize", 2), number_option(a.segment, "--segment", 1),
+              number_option(a.generations, "--generations", 1), number_option(a.polish_share, "--polish-share", 0, 0.999),
+              number_option(a.warm_spread, "--warm-spread", 0, 1), number_option(a.polish_s, "--polish-s", 0)]
+    err = next((c for c in checks if c), None)
+    if err:
+        ap.error(err)
+    shipped = _data_dir()
+    if a.install and a.out_dir is not None:
+        ap.error("--install writes the package's own parameter files: do not give --out-dir")
+    if a.out_dir is not None and a.out_dir.resolve() == shipped.resolve():
+        ap.error(f"--out-dir {a.out_dir} is the package's data folder: pass --install to overwrite the shipped parameters")
+    a.out_dir = shipped if a.install else (a.out_dir or DEFAULT_OUT)
+    if a.report is None:
+        a.report = INSTALLED_REPORT if a.install else a.out_dir / "calibration_report.json"
+    a.out_dir.mkdir(parents=True, exist_ok=True)
+    for p, what in ((a.report, "--report"), (a.report.parent / "parameters.md", "parameters.md"),
+                    (a.out_dir / "unloaded.toml", "--out-dir"), (a.state, "--state")):
+        err = check_writable(p, what)
+        if err:
+            ap.error(err)
     return a
 
 
 def main(argv=None) -> int:
 
     a = parse_args(argv)
-    data_dir = a.out_dir or _data_dir()
+    data_dir = a.out_dir
     log = lambda msg: print(msg, flush=True)  # noqa: E731
     best_path = a.state.with_name(a.state.stem + "_best.json")
     if a.report_only or a.from_best:
@@ -223,7 +252,7 @@ def main(argv=None) -> int:
                 free = vehicle.from_unit(u)
                 info = {**info, "evaluations": info.get("evaluations", 0) + k,
                         "wall_s": info.get("wall_s", 0.0) + time.time() - t0, "extra_polish_s": time.time() - t0}
-                best_path.write_text(json.dumps({"free": free, "objective": f, "search": info}, indent=1))
+                atomic_write(best_path, json.dumps({"free": free, "objective": f, "search": info}, indent=1))
         else:
             free = vehicle.recover_free(load_params("unloaded"), load_params("loaded"))
             info = json.loads(a.report.read_text()).get("search", {}) if a.report.exists() else {}
@@ -239,7 +268,7 @@ def main(argv=None) -> int:
                 pool.close()
                 pool.join()
         free = vehicle.from_unit(u)
-        best_path.write_text(json.dumps({"free": free, "objective": f, "search": info}, indent=1))
+        atomic_write(best_path, json.dumps({"free": free, "objective": f, "search": info}, indent=1))
         log(f"best point saved in {best_path}")
     data_dir.mkdir(parents=True, exist_ok=True)
     rep = report.write_outputs(free, data_dir, a.report, f, info, write_files=not a.report_only)

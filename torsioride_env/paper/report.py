@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 from .. import spectral
+from ..files import atomic_write
 from ..params import PARAM_NAMES, UNITS, read_param_file, write_param_file
 from . import objective, vehicle
 from .tables import AXES, CONFIGS, PAPER_TABLE1, PAPER_TABLE2, table_dict
@@ -120,7 +121,7 @@ def write_outputs(free: dict, data_dir: Path, report_path: Path, f_obj: float | 
     if write_files:
         write_param_files(free, data_dir)
     rep, _ = build_report(free, f_obj, info)
-    report_path.write_text(json.dumps(rep, indent=1))
+    atomic_write(report_path, json.dumps(rep, indent=1))
     write_parameters_md(report_path.parent / "parameters.md", data_dir, rep)
     return rep
 
@@ -201,4 +202,4 @@ def write_parameters_md(path: Path, data_dir: Path, rep: dict) -> None:
             L.append(f"- {load} {sp}: " + ", ".join(
                 f"{m['f_hz']:.2f} Hz ({m['dominant']}, zeta {m['zeta']:.2f}; roll {m['energy']['roll']:.2f}, "
                 f"pitch {m['energy']['pitch']:.2f}, z {m['energy']['z']:.2f})" for m in ms))
-    path.write_text("\n".join(L) + "\n")
+    atomic_write(path, "\n".join(L) + "\n")
