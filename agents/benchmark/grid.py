@@ -52,7 +52,7 @@ from agents.evaluation.outputs import write_json
 from agents.learning.policies import load_policy
 from agents.runs.files import MAX_JSON_BYTES, RunFileError
 from agents.runs.yamlfile import load_yaml
-from torsioride_env.checks import short, short_text
+from torsioride_env.checks import one_line, short
 from torsioride_env.envs.config import RideConfig
 
 CELL_KEYS = ("speed_kmh", "load", "roughness", "params_seed", "params_spread", "actuator_lag")
@@ -119,8 +119,8 @@ def read_cells(spec: str) -> list[dict]:
             raise ValueError(f"grid file {short(spec)} must hold a non-empty list of cells")
     try:
         return [check_cell(c) for c in cells]
-    except TypeError as e:  # a value of the wrong kind (a list for a number...)
-        raise ValueError(f"grid file {short(spec)}: {short_text(e)}") from None
+    except (TypeError, ValueError) as e:  # a value out of range or of the wrong kind (a list for a number...)
+        raise ValueError(f"grid file {short(spec)}: {one_line(e)}") from None
 
 
 def _cell_worker(args):
