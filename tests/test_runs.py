@@ -436,7 +436,7 @@ def test_full_disk_while_saving(tiny_yml, tmp_path, capsys, monkeypatch):
     """ENOSPC when model.zip is written: one line, exit 2, no temporary file left, nothing half-written."""
     import tempfile
 
-    from agents.runs import files as runfiles
+    from torsioride_env import files as runfiles  # (agents.runs.files writes through it)
 
     real = tempfile.mkstemp
 
