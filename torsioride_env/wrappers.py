@@ -37,7 +37,9 @@ The base law of a residual
   - a built-in controller name of :mod:`torsioride_env.control.registry` (``"add"``, ``"mixed"``,
     ``"clipped_lqr"``, ``"skyhook"``...): ``torsioride_env.control.registry.make_controller(name, env)``;
   - a dotted name ``"package.module:factory"`` (or ``"package.module.factory"``): the factory is
-    imported and called with the unwrapped environment, ``factory(env) -> law``.
+    imported and called with the unwrapped environment, ``factory(env) -> law``.  This form is
+    for Python callers only: a value read from a file (a recipe, a run folder's config.json, a
+    tuning trial) may name a registry controller only (``agents.learning.recipes.check_base``).
 
   A string keeps a wrapper specification plain data (YAML ``env_wrapper`` entries of rl-zoo3,
   run folders' config.json).  ``clipped_lqr`` needs ``obs_mode="state"`` and ``lqg`` the
@@ -47,6 +49,10 @@ The base law of a residual
 In the vector env the base law gets the whole batch, and a reset of any vehicle resets the law
 (all vehicles end their episodes together in TorsioRide, equal lengths; with unequal lengths a
 law with memory restarts its estimate for all vehicles at that step).
+
+:class:`ActionMap` is the map itself (agent output -> environment action, the residual's base
+action once per observation): every wrapper below holds one, and the evaluation of a trained
+policy uses the same class (``agents.learning.policies.ActionMap``).
 
 Each single-env wrapper names its vector mirror (``vector_wrapper``); :func:`vector_mirror`
 maps one to the other (``torsioride_env.sb3.make_vec_env`` applies it).

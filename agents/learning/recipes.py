@@ -17,7 +17,9 @@ One format for both programs: ``python -m rl_zoo3.train --algo sac --env TorsioR
         - torsioride_env.wrappers.ResidualAction: {base: clipped_lqr, span: 0.25}
 
 * ``callback``: SB3 callbacks by dotted name with keyword arguments (:mod:`agents.learning.callbacks`:
-  actor initialisation, actor step size); train.py builds them as rl-zoo3 does;
+  actor initialisation, actor step size); train.py builds them as rl-zoo3 does, but only those
+  of :data:`CALLBACKS` (:func:`check_callback`), and a residual's ``base`` only from the
+  controller registry (:func:`check_base`): nothing a file names is imported or called;
 * the top-level section ``train.py`` (not an environment id, so rl-zoo3 never reads it) holds
   the settings of train.py's periodic validation that rl-zoo3 takes from its command line
   (``--eval-freq``, ``--eval-episodes``): ``eval_freq`` (env steps, all vehicles counted) and
