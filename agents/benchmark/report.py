@@ -26,6 +26,7 @@ The figure: one panel per file (three per row), a bar per controller (change aga
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import sys
 from pathlib import Path
@@ -34,6 +35,8 @@ import numpy as np
 
 from agents.benchmark.suites import STATS_SEED
 from agents.evaluation import stats
+from torsioride_env.checks import one_line
+from torsioride_env.files import atomic_write
 
 
 def load(path) -> dict:
@@ -230,8 +233,10 @@ def figure(docs: list[dict], path) -> None:
     fig.suptitle("TorsioRide benchmark: change of A(8) against passive, paired 95 % CI "
                  "(green: beats, red: worse, hatched: tie)", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=Path(path).suffix.lstrip(".").lower() or "png", dpi=120)
     plt.close(fig)
+    atomic_write(path, buf.getvalue())
 
 
 def main(argv=None) -> int:
@@ -251,14 +256,14 @@ def main(argv=None) -> int:
         if args.markdown or not (args.out or args.figure):
             print(text)
         if args.out:
-            Path(args.out).write_text(text)
+            atomic_write(args.out, text)
             print(f"wrote {args.out}", file=sys.stderr)
         if args.figure:
             Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
             figure(docs, args.figure)
             print(f"wrote {args.figure}", file=sys.stderr)
-    except ValueError as e:
-        print(f"{p.prog}: error: {e}", file=sys.stderr)
+    except (ValueError, OSError) as e:
+        print(f"{p.prog}: error: {one_line(e)}", file=sys.stderr)
         return 2
     return 0
 

@@ -35,6 +35,7 @@ from agents.runs.files import (  # noqa: F401 (config.json's "spaces")
     RunFileError,
     check_archive,
     check_regular,
+    load_weights,
     read_vecnormalize,
     refuse_pickle,
     spaces_from_record,
@@ -69,15 +70,15 @@ def agent_to_env_action(u, action_param: str = "affine", ct_range=DEFAULT_CT_RAN
     * ``log_ratio``: :class:`~torsioride_env.wrappers.LogRatioAction`;
     * ``residual:<controller>``: :class:`~torsioride_env.wrappers.ResidualAction` over the
       classic controller's action ``base_action``, authority ``residual_span``."""
-    if action_param == "affine":
-        return np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0).astype(np.float32)
-    if action_param == "log_ratio":
-        return _wrappers.log_ratio_action(u, ct_range)
-    if action_param.startswith("residual:"):
+    if action_param in ("affine", "log_ratio"):
+        return _wrappers.ActionMap(action_param, ct_range).action(u)
+    if isinstance(action_param, str) and action_param.startswith("residual:"):
         if base_action is None:
             raise AgentError("a residual policy needs the base controller's action")
-        return _wrappers.residual_action(u, base_action, ct_range, residual_span)
-    raise AgentError(f"unknown action_param {action_param!r}; allowed: {ACTION_PARAMS}")
+        amap = _wrappers.ActionMap("residual", ct_range, lambda obs: base_action, residual_span)
+        amap.observe(None)  # (the base action is given)
+        return amap.action(u)
+    raise AgentError(f"unknown action_param {short(action_param)}; allowed: {', '.join(ACTION_PARAMS)}")
 
 class ActionMap(_wrappers.ActionMap):
     """The action map of a run record's ``action_param`` for one environment: the same object
@@ -115,20 +116,15 @@ def _layer_lists(arch) -> list[list]:
     return []
 
 
-def check_architecture(recipe, obs_space, act_space, model_path) -> None:
+def check_architecture(recipe, obs_space, act_space, model_path, weights: dict) -> None:
     """Refuse a policy whose configured network cannot be the one its archive holds, before the
-    network is built: every weight matrix of the configured layers (``policy_kwargs.net_arch``,
-    inputs and outputs included) must fit in the archive's ``policy.pth`` (4 bytes per weight)."""
-    import zipfile
-
+    network is built: no weight matrix of the configured layers (``policy_kwargs.net_arch``,
+    inputs and outputs included) may be larger than the largest tensor of the archive's policy
+    weights ``weights`` (its state dict)."""
     arch = (recipe.algo_kwargs.get("policy_kwargs") or {}).get("net_arch") if recipe is not None else None
     if arch is None:
         return
-    try:
-        with zipfile.ZipFile(model_path) as zf:
-            stored = zf.getinfo("policy.pth").file_size
-    except (KeyError, OSError, zipfile.BadZipFile):
-        return  # (check_archive reports it)
+    stored = max((int(np.prod(getattr(t, "shape", ()))) for t in weights.values()), default=0)
     n_in, n_out = int(np.prod(obs_space.shape)), int(np.prod(act_space.shape))
     for widths in _layer_lists(arch):
         if not all(isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in widths):
@@ -136,9 +132,9 @@ def check_architecture(recipe, obs_space, act_space, model_path) -> None:
                              f"that is not a positive integer")
         sizes = [n_in, *widths, n_out]
         biggest = max(a * b for a, b in zip(sizes, sizes[1:]))
-        if 4 * biggest > stored:
+        if biggest > stored:
             raise AgentError(f"policy {model_path}: its config.json asks for layers {widths} ({biggest} weights in one "
-                             f"layer), more than its policy.pth holds ({stored} bytes); refused")
+                             f"layer), more than the largest tensor of its policy.pth ({stored}); refused")
 
 
 class PolicyController(Controller):
@@ -190,7 +186,8 @@ class PolicyController(Controller):
     def _load_safe(self):
         self.algo = self.config["algo"]
         obs_space, act_space = spaces_from_record(self.config["spaces"])
-        check_architecture(self.recipe, obs_space, act_space, self.model_path)  # before anything large is built
+        params, _ = load_weights(self.model_path)  # weights only (torch.load(weights_only=True)), no network yet
+        check_architecture(self.recipe, obs_space, act_space, self.model_path, params.get("policy") or {})
         model = build_model(self.config, _spaces_env(obs_space, act_space), inference=True, recipe=self.recipe)
         check_archive_data(self.model_path, model)
         restore_weights(model, self.model_path)

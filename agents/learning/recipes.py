@@ -330,9 +330,10 @@ def split_hyperparams(hp: dict, algo: str | None = None) -> tuple[dict, dict]:
     (agents.learning.recipes.LEGACY_KEYS) give the same run settings."""
     hp = dict(hp)
     if algo is not None:
-        unknown = sorted(set(hp) - allowed_keys(algo))
+        unknown = sorted(set(hp) - allowed_keys(algo), key=str)
         if unknown:
-            raise AgentError(f"unknown hyperparameter key(s) {short(unknown)} for {algo}; allowed: "
+            names = ", ".join(short(k) for k in unknown[:8]) + (f" (and {len(unknown) - 8} more)" if len(unknown) > 8 else "")
+            raise AgentError(f"unknown hyperparameter key(s) {names} for {algo}; allowed: "
                              f"{', '.join(sorted(allowed_keys(algo)))}")
     run = {}
     for k in RUN_KEYS:

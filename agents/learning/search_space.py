@@ -71,7 +71,7 @@ def load_search_space(path, algo: str) -> dict[str, dict]:
     try:
         data = load_yaml(Path(path), MAX_JSON_BYTES, "search space")
     except RunFileError as e:
-        raise AgentError(str(e)) from None
+        raise AgentError(f"cannot read search space {path}: {e}" if not Path(path).is_file() else str(e)) from None
     if not isinstance(data, dict) or not data:
         raise AgentError(f"{path}: a search space is a non-empty mapping name: {{type: ..., ...}}")
     keys = allowed_keys(algo)

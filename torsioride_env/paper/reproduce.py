@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from torsioride_env import plots
+from torsioride_env.files import atomic_write, check_writable, write_all
 from torsioride_env.plots import check_format
 
 from .. import spectral
@@ -127,23 +128,23 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             print(f"evaluate.py --paper: error: {e}", file=sys.stderr)
             return 2
-    for path in (a.json, a.plot):
-        if path is not None and not path.parent.exists():
-            print(f"evaluate.py --paper: error: cannot write {str(path)!r}: folder {str(path.parent)!r} does not exist",
-                  file=sys.stderr)
+    for opt, path in (("--json", a.json), ("--plot", a.plot)):
+        err = path is not None and check_writable(path, opt)
+        if err:
+            print(f"evaluate.py --paper: error: {err}", file=sys.stderr)
             return 2
     t0 = time.perf_counter()
     doc = compute()
     el = time.perf_counter() - t0
     print(format_tables(doc))
     print(f"\n(frequency-domain analysis of 8 configurations in {el:.2f} s)")
+    jobs = []
     if a.json is not None:
-        a.json.write_text(json.dumps(doc, indent=1))
-        print(f"wrote {a.json}")
+        jobs.append((a.json, lambda: (atomic_write(a.json, json.dumps(doc, indent=1)), print(f"wrote {a.json}"))))
     if a.plot is not None:
-        plot_fig2(a.plot)
-        print(f"wrote {a.plot}")
-    return 0
+        jobs.append((a.plot, lambda: (plot_fig2(a.plot), print(f"wrote {a.plot}"))))
+    errors = write_all(jobs, log=lambda m: print(f"evaluate.py --paper: error: {m}", file=sys.stderr))
+    return 1 if errors else 0
 
 
 if __name__ == "__main__":
