@@ -48,8 +48,8 @@ def check_action(a: np.ndarray) -> None:
     s = a.sum()
     if not np.isfinite(s) and not np.isfinite(a).all():  # (one reduction in the usual, finite case)
         bad = np.nonzero(~np.isfinite(a).reshape(a.shape[0], -1).all(axis=1))[0].tolist()
-        raise ValueError(f"the action contains NaN or an infinity (vehicle rows {bad}); actions must be "
-                         f"finite numbers in [-1, 1]")
+        what = " and ".join(w for w, has in (("NaN", np.isnan(a).any()), ("an infinity", np.isinf(a).any())) if has)
+        raise ValueError(f"the action contains {what} (vehicle rows {bad}); actions must be finite numbers in [-1, 1]")
 
 
 def check_options(options, allowed: tuple = ()) -> dict:
