@@ -42,15 +42,18 @@ JSON: ``{"grid": [{"cell": {...}, "controllers": {name: the per-controller block
 from __future__ import annotations
 
 import itertools
-import json
 import sys
 import time
 from pathlib import Path
 
 from agents.benchmark.suites import controller_results, policy_env_overrides, run_controllers
 from agents.evaluation import stats
+from agents.evaluation.outputs import write_json
 from agents.learning.policies import load_policy
 from agents.runs.provenance import result_meta
+from agents.runs.files import MAX_JSON_BYTES, RunFileError
+from agents.runs.yamlfile import load_yaml
+from torsioride_env.checks import one_line, short
 from torsioride_env.envs.config import RideConfig
 
 CELL_KEYS = ("speed_kmh", "load", "roughness", "params_seed", "params_spread", "actuator_lag")
@@ -83,15 +86,15 @@ def full_cells() -> list[dict]:
 def check_cell(cell) -> dict:
     """A validated cell (``lag_ms`` turned into ``actuator_lag`` in s); ValueError on a bad one."""
     if not isinstance(cell, dict) or not cell:
-        raise ValueError(f"a grid cell must be a non-empty mapping of {', '.join(CELL_KEYS)}, got {cell!r}")
+        raise ValueError(f"a grid cell must be a non-empty mapping of {', '.join(CELL_KEYS)}, got {short(cell)}")
     c = dict(cell)
     if "lag_ms" in c:
         if "actuator_lag" in c:
-            raise ValueError(f"grid cell {cell!r}: give lag_ms or actuator_lag, not both")
+            raise ValueError(f"grid cell {short(cell)}: give lag_ms or actuator_lag, not both")
         c["actuator_lag"] = float(c.pop("lag_ms")) / 1000.0
     bad = set(c) - set(CELL_KEYS)
     if bad:
-        raise ValueError(f"grid cell {cell!r}: unknown keys {sorted(bad)}; allowed: {', '.join(CELL_KEYS)}, lag_ms")
+        raise ValueError(f"grid cell {short(cell)}: unknown keys {short(sorted(map(str, bad)))}; allowed: {', '.join(CELL_KEYS)}, lag_ms")
 
     RideConfig(**c)  # the environment's own validation (ranges, load names, seeds)
     return c
@@ -106,19 +109,19 @@ def read_cells(spec: str) -> list[dict]:
     else:
         path = Path(spec)
         if not path.is_file():
-            raise ValueError(f"grid file {spec!r} not found (or give no FILE for the default cells, 'full' for all)")
-        text = path.read_text()
-        if path.suffix.lower() == ".json":
-            cells = json.loads(text)
-        else:
-            import yaml
-
-            cells = yaml.safe_load(text)
+            raise ValueError(f"grid file {short(spec)} not found (or give no FILE for the default cells, 'full' for all)")
+        try:
+            cells = load_yaml(path, MAX_JSON_BYTES, "grid file", json_too=True)
+        except RunFileError as e:
+            raise ValueError(str(e)) from None
         if isinstance(cells, dict) and "cells" in cells:
             cells = cells["cells"]
         if not isinstance(cells, list) or not cells:
-            raise ValueError(f"grid file {spec!r} must hold a non-empty list of cells")
-    return [check_cell(c) for c in cells]
+            raise ValueError(f"grid file {short(spec)} must hold a non-empty list of cells")
+    try:
+        return [check_cell(c) for c in cells]
+    except (TypeError, ValueError) as e:  # a value out of range or of the wrong kind (a list for a number...)
+        raise ValueError(f"grid file {short(spec)}: {one_line(e)}") from None
 
 
 def _cell_worker(args):
@@ -202,22 +205,24 @@ def format_grid(grid: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main_grid(args, names, base: dict, seeds: list[int], design, log) -> int:
-    """``evaluate.py --grid``: run, print the table, write the JSON."""
-    cells = read_cells(args.grid)
-    log(f"grid: {len(cells)} cells x {len(names) + (args.policy is not None)} controllers x {len(seeds)} terrains, "
-        f"axle={args.axle}")
+def main_grid(spec, names, log) -> int:
+    """``evaluate.py --grid`` of an :class:`agents.evaluation.spec.EvaluationSpec`: run, print the
+    table, write the JSON (atomically)."""
+    base, seeds, design = spec.env_kwargs, spec.seeds, spec.design
+    cells = read_cells(spec.grid)
+    log(f"grid: {len(cells)} cells x {len(names) + (spec.policy is not None)} controllers x {len(seeds)} terrains, "
+        f"axle={spec.axle}")
     t0 = time.perf_counter()
-    policy = None if args.policy is None else (args.policy, args.axle, base.get("load", "unloaded"))
-    grid = run_grid(names, base, cells, seeds, design, jobs=args.jobs, log=log, policy=policy)
-    ref = getattr(args, "versus", None) or ("lqg" if "lqg" in names else None)
-    if args.policy is not None and ref is not None:
+    policy = None if spec.policy is None else (spec.policy, spec.axle, base.get("load", "unloaded"))
+    grid = run_grid(names, base, cells, seeds, design, jobs=spec.jobs, log=log, policy=policy)
+    ref = getattr(spec, "versus", None) or ("lqg" if "lqg" in names else None)
+    if spec.policy is not None and ref is not None:
         if ref not in names:
             raise ValueError(f"--versus {ref!r} is not among the controllers")
         for g in grid:
             g["policy_vs"] = {"reference": ref, **versus(g["controllers"], "policy", ref)}
     wall = time.perf_counter() - t0
-    print(f"TorsioRide-v0 generalisation grid, axle={args.axle}, {len(seeds)} terrains (seeds {seeds[0]}..{seeds[-1]}), "
+    print(f"TorsioRide-v0 generalisation grid, axle={spec.axle}, {len(seeds)} terrains (seeds {seeds[0]}..{seeds[-1]}), "
           f"controllers designed on: {design}")
     print(format_grid(grid))
     if grid and "policy_vs" in grid[0]:
@@ -230,12 +235,10 @@ def main_grid(args, names, base: dict, seeds: list[int], design, log) -> int:
                   f"{v['mean']:+7.2f} [{v['ci'][0]:+.2f}, {v['ci'][1]:+.2f}]  {v['verdict']}")
         print(f"policy beats {ref} in {wins} of {len(grid)} cells (interval below 0)")
     print(f"{len(cells)} cells in {wall:.0f} s")
-    if args.json:
-        config = {"axle": args.axle, "env_kwargs": base, "terrain_seeds": seeds, "episodes": len(seeds),
-                  "design": design, "cells": cells, "wall_s": round(wall, 1), "jobs": args.jobs,
-                  "policy": args.policy}
-        meta = dict(getattr(args, "meta", None) or result_meta(None), wall_s=round(wall, 1))
-        Path(args.json).write_text(json.dumps({"grid": grid, "config": config, "meta": meta}, indent=2, default=float))
-        print(f"wrote {args.json}")
+    if spec.json:
+        config = spec.to_record(cells=cells, wall_s=round(wall, 1), jobs=spec.jobs)
+        meta = dict(spec.meta or result_meta(None), wall_s=round(wall, 1))
+        write_json(spec.json, {"grid": grid, "config": config, "meta": meta})
+        print(f"wrote {spec.json}")
     sys.stdout.flush()
     return 0

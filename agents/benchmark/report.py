@@ -39,6 +39,7 @@ The figure: one panel per file (three per row), a bar per controller (change aga
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import sys
 from pathlib import Path
@@ -47,6 +48,8 @@ import numpy as np
 
 from agents.benchmark.suites import STATS_SEED
 from agents.evaluation import stats
+from torsioride_env.checks import one_line
+from torsioride_env.files import atomic_write
 
 
 def load(path) -> dict:
@@ -456,7 +459,7 @@ def write_pages(results=RESULTS, readme=README, page=PAGE, fig=FIGURE, check: bo
     if not check:
         for p, t in want.items():
             p.parent.mkdir(parents=True, exist_ok=True)
-            p.write_text(t)
+            atomic_write(p, t)
         if fig is not None:
             Path(fig).parent.mkdir(parents=True, exist_ok=True)
             panels = [(f"axle {s['key'][0]}, {s['key'][1]}, {s['key'][3]} track, {len(s['key'][4])} terrains",
@@ -512,8 +515,10 @@ def figure_panels(panels: list[tuple[str, list[dict]]], path, note: str = "") ->
     if note:
         fig.text(0.5, 0.005, note, ha="center", va="bottom", fontsize=6)
     fig.tight_layout(rect=(0, 0.03 if note else 0, 1, 1))
-    fig.savefig(path, dpi=120)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=Path(path).suffix.lstrip(".").lower() or "png", dpi=120)
     plt.close(fig)
+    atomic_write(path, buf.getvalue())
 
 
 def main(argv=None) -> int:
@@ -545,14 +550,14 @@ def main(argv=None) -> int:
         if args.markdown or not (args.out or args.figure):
             print(text)
         if args.out:
-            Path(args.out).write_text(text)
+            atomic_write(args.out, text)
             print(f"wrote {args.out}", file=sys.stderr)
         if args.figure:
             Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
             figure(docs, args.figure)
             print(f"wrote {args.figure}", file=sys.stderr)
     except (ValueError, OSError) as e:
-        print(f"{p.prog}: error: {e}", file=sys.stderr)
+        print(f"{p.prog}: error: {one_line(e)}", file=sys.stderr)
         return 2
     return 0
 

@@ -26,7 +26,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from agents.learning.es import LinearPolicyController, load_linear_policy
-from agents.learning.recipes import ALGOS, algo_class, split_hyperparams
+from agents.learning.recipes import ALGOS, algo_class, parse_recipe
 from agents.learning.sb3 import _spaces_env, build_model, check_archive_data, restore_weights
 from agents.runs import paths as policy_paths
 from agents.runs.errors import AgentError
@@ -35,6 +35,7 @@ from agents.runs.files import (
     RunFileError,
     check_archive,
     check_regular,
+    load_weights,
     read_vecnormalize,
     refuse_pickle,
     spaces_from_record,
@@ -46,6 +47,7 @@ from agents.runs.paths import (
     resolve_policy_path,
 )
 from torsioride_env import wrappers as _wrappers
+from torsioride_env.checks import short, short_text
 from torsioride_env.control.base import Controller
 from torsioride_env.control.face import env_action_dim, env_config
 from torsioride_env.control.registry import make_controller
@@ -65,52 +67,73 @@ def agent_to_env_action(u, action_param: str = "affine", ct_range=DEFAULT_CT_RAN
     * ``log_ratio``: :class:`~torsioride_env.wrappers.LogRatioAction`;
     * ``residual:<controller>``: :class:`~torsioride_env.wrappers.ResidualAction` over the
       classic controller's action ``base_action``, authority ``residual_span``."""
-    if action_param == "affine":
-        return np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0).astype(np.float32)
-    if action_param == "log_ratio":
-        return _wrappers.log_ratio_action(u, ct_range)
-    if action_param.startswith("residual:"):
+    if action_param in ("affine", "log_ratio"):
+        return _wrappers.ActionMap(action_param, ct_range).action(u)
+    if isinstance(action_param, str) and action_param.startswith("residual:"):
         if base_action is None:
             raise AgentError("a residual policy needs the base controller's action")
-        return _wrappers.residual_action(u, base_action, ct_range, residual_span)
-    raise AgentError(f"unknown action_param {action_param!r}; allowed: {ACTION_PARAMS}")
+        amap = _wrappers.ActionMap("residual", ct_range, lambda obs: base_action, residual_span)
+        amap.observe(None)  # (the base action is given)
+        return amap.action(u)
+    raise AgentError(f"unknown action_param {short(action_param)}; allowed: {', '.join(ACTION_PARAMS)}")
 
-class ActionMap:
-    """Agent output -> environment action for one environment (binds the residual's base law)."""
+class ActionMap(_wrappers.ActionMap):
+    """The action map of a run record's ``action_param`` for one environment: the same object
+    (:class:`torsioride_env.wrappers.ActionMap`) that training's wrappers hold, with the residual's
+    base law built from the registry, designed on ``design_env`` (default ``env``; agents.evaluation.design).
+
+    ``observe(obs)`` then ``action(u)``, or ``amap(u, obs)`` for both."""
 
     def __init__(self, action_param: str, env, ct_range=DEFAULT_CT_RANGE, residual_span: float | None = None,
-                 design_env=None):  # design_env: the residual's base law is designed on it (agents.evaluation.design)
+                 design_env=None):
         self.action_param = action_param or "affine"
-        self.ct_range = tuple(ct_range)
-        self.residual_span = RESIDUAL_SPAN if residual_span is None else float(residual_span)
-        if not self.residual_span > 0:
-            raise AgentError(f"residual_span must be > 0, got {residual_span!r}")
-        self.base = None
-        if self.action_param.startswith("residual:"):
-
-            self.base = make_controller(self.action_param.split(":", 1)[1], env if design_env is None else design_env)
-        elif self.action_param not in ("affine", "log_ratio"):
-            raise AgentError(f"unknown action_param {action_param!r}; allowed: {ACTION_PARAMS}")
-
-    def reset(self):
-        if self.base is not None:
-            self.base.reset()
-
-    def base_action(self, raw_obs):
-        """The base law's action for this observation (None without a base law); call once per observation."""
-        return None if self.base is None else np.asarray(self.base(raw_obs), np.float32)
-
-    def apply(self, u, base):
-        """The environment action of agent output ``u`` over the base action ``base`` (from :meth:`base_action`)."""
-        a = agent_to_env_action(u, self.action_param, self.ct_range, base, self.residual_span)
-        if self.base is not None:
-            self.base.applied(a)  # the base law's estimator predicts with the damping really sent
-        return a
+        kind, _, name = str(self.action_param).partition(":")
+        if kind not in ("affine", "log_ratio", "residual") or (kind == "residual") != bool(name) or \
+                (kind != "residual" and ":" in str(self.action_param)):
+            raise AgentError(f"unknown action_param {short(action_param)}; allowed: {', '.join(ACTION_PARAMS)}")
+        self.residual_span = RESIDUAL_SPAN if residual_span is None else residual_span
+        try:
+            base = make_controller(name, env if design_env is None else design_env) if kind == "residual" else None
+            super().__init__(kind, ct_range, base, self.residual_span)
+        except (TypeError, ValueError) as e:
+            raise AgentError(f"{'residual_span' if 'span' in str(e) else 'action_param'}: {short_text(e)}") from None
 
     def __call__(self, u, raw_obs):
-        return self.apply(u, self.base_action(raw_obs))
+        self.observe(raw_obs)
+        return self.action(u)
 
 # ----------------------------------------------------------------------------- loaded policies
+def _layer_lists(arch) -> list[list]:
+    """The layer-width lists of an SB3 ``net_arch`` (a list, ``dict(pi=..., qf=...)``, or a list holding such a dict)."""
+    if isinstance(arch, dict):
+        return [v for v in arch.values() if isinstance(v, list)]
+    if isinstance(arch, list):
+        ints = [w for w in arch if not isinstance(w, dict)]
+        return [ints] + [v for d in arch if isinstance(d, dict) for v in _layer_lists(d)]
+    return []
+
+
+def check_architecture(recipe, obs_space, act_space, model_path, weights: dict) -> None:
+    """Refuse a policy whose configured network cannot be the one its archive holds, before the
+    network is built: no weight matrix of the configured layers (``policy_kwargs.net_arch``,
+    inputs and outputs included) may be larger than the largest tensor of the archive's policy
+    weights ``weights`` (its state dict)."""
+    arch = (recipe.algo_kwargs.get("policy_kwargs") or {}).get("net_arch") if recipe is not None else None
+    if arch is None:
+        return
+    stored = max((int(np.prod(getattr(t, "shape", ()))) for t in weights.values()), default=0)
+    n_in, n_out = int(np.prod(obs_space.shape)), int(np.prod(act_space.shape))
+    for widths in _layer_lists(arch):
+        if not all(isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in widths):
+            raise AgentError(f"policy {model_path}: net_arch {short(arch)} in its config.json holds a layer width "
+                             f"that is not a positive integer")
+        sizes = [n_in, *widths, n_out]
+        biggest = max(a * b for a, b in zip(sizes, sizes[1:]))
+        if biggest > stored:
+            raise AgentError(f"policy {model_path}: its config.json asks for layers {widths} ({biggest} weights in one "
+                             f"layer), more than the largest tensor of its policy.pth ({stored}); refused")
+
+
 class PolicyController(Controller):
     """An SB3 model as an obs -> action controller (deterministic, VecNormalize stats applied).
 
@@ -126,6 +149,8 @@ class PolicyController(Controller):
 
         self.model_path = Path(model_path)
         self.config = config or {}
+        hp = self.config.get("hyperparams")
+        self.recipe = parse_recipe(hp, self.config.get("algo")) if isinstance(hp, dict) else None  # parsed once
         try:
             check_archive(self.model_path)
             pickled_vn = vecnorm_path is not None and Path(vecnorm_path).suffix in (".pkl", ".pickle")
@@ -151,15 +176,16 @@ class PolicyController(Controller):
         self._stack = None
         self.action_param = self.config.get("action_param", "affine") or "affine"
         self.residual_span = self.config.get("residual_span")  # None (older runs): RESIDUAL_SPAN
-        hp = self.config.get("hyperparams")
-        self.observe_base = bool(split_hyperparams(hp, self.config.get("algo"))[1].get("observe_base")) \
-            if isinstance(hp, dict) else False  # the residual's base action is part of the observation
+        # the residual's base action is part of the observation (the parsed recipe of _load_safe)
+        self.observe_base = self.recipe.observe_base if self.recipe is not None else False
         self._amap = None
 
     def _load_safe(self):
         self.algo = self.config["algo"]
         obs_space, act_space = spaces_from_record(self.config["spaces"])
-        model = build_model(self.config, _spaces_env(obs_space, act_space), inference=True)
+        params, _ = load_weights(self.model_path)  # weights only (torch.load(weights_only=True)), no network yet
+        check_architecture(self.recipe, obs_space, act_space, self.model_path, params.get("policy") or {})
+        model = build_model(self.config, _spaces_env(obs_space, act_space), inference=True, recipe=self.recipe)
         check_archive_data(self.model_path, model)
         restore_weights(model, self.model_path)
         return model
@@ -223,8 +249,8 @@ class PolicyController(Controller):
         if self.observe_base:
             if self._amap is None:
                 raise AgentError("call check_env(env) before using a residual policy (it binds the base law)")
-            base = self._amap.base_action(raw)
-            return self._amap.apply(self.agent_output(np.concatenate([raw, base], axis=-1)), base)
+            base = self._amap.observe(raw)
+            return self._amap.action(self.agent_output(np.concatenate([raw, base], axis=-1)))
         act = self.agent_output(raw)
         if self._amap is None:
             if self.action_param.startswith("residual:"):
