@@ -106,11 +106,12 @@ def _check_args(args) -> str | None:
         return "--aggregate needs --runs GLOB and --runs needs --aggregate"
     if args.baseline is not None and not args.aggregate:
         return "--baseline applies to --aggregate only"
-    for name, v in (("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s),
-                    ("--bound-seconds", args.bound_seconds)):
+    for name, v in (("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)):
         err = number_option(v, name, 0, low_open=True)
         if err:
             return err
+    if args.bound_iterations is not None and args.bound_iterations < 1:
+        return f"--bound-iterations must be >= 1, got {args.bound_iterations}"
     return None
 
 
