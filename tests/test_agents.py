@@ -107,7 +107,12 @@ def test_evaluate_deterministic(tmp_path):
         p = run("evaluate.py", "--axle", "front", "--controller", "passive,best_constant,add", "--episodes", 2,
                 "--episode-s", 1, "--json", path)
         assert p.returncode == 0, p.stderr[-2000:]
-    assert json.loads(a.read_text())["controllers"] == json.loads(b.read_text())["controllers"]
+    # every result but the controllers' measured compute time (a wall-clock figure)
+    ra, rb = (json.loads(f.read_text())["controllers"] for f in (a, b))
+    for r in (ra, rb):
+        for c in r.values():
+            assert c.pop("compute_ms")["mean"] > 0
+    assert ra == rb
 
 
 def test_evaluate_policy_and_plot(smoke_run, tmp_path):
