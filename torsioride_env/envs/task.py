@@ -19,6 +19,10 @@ from .. import iso2631
 from ..model import COORDS, SEAT_OUTPUTS
 from ..spectral import EXPOSURE_HOURS
 
+#: the output columns of the objectives, in this order, after every other output column:
+#: the dynamic vertical force of tires 1-4 (N, upward on the axle) and the sprung-mass roll angle (rad)
+OBJECTIVE_OUTPUTS = ("tire_dyn0", "tire_dyn1", "tire_dyn2", "tire_dyn3", "roll_angle")
+
 OBS_CLIP = 10.0  # every scaled observation entry lies in [-OBS_CLIP, OBS_CLIP]
 # fixed observation scales (SI unit per 1.0 of observation)
 SCALE_ACC = 5.0  # m/s^2 (seat accelerometer and ISO filter outputs)
@@ -68,6 +72,13 @@ class RideTask:
             rows_x.append(d.bar_rot[b]); rows_u.append(z); names.append(f"rot_bar{b}")
         for b in self.bars:
             rows_x.append(d.bar_rate[b]); rows_u.append(z); names.append(f"rate_bar{b}")
+        # the objectives (envs/objectives.py): dynamic vertical tire forces (simulate's own map,
+        # the terrain input held over the last internal step like every output) and the roll angle
+        for i in range(4):
+            ru = np.zeros(20); ru[:8] = d.tire_force_w[i]
+            rows_x.append(d.tire_force_x[i]); rows_u.append(ru); names.append(f"tire_dyn{i}")
+        r = np.zeros(ns); r[:n] = Tm[COORDS.index("phi_s")]
+        rows_x.append(r); rows_u.append(z); names.append("roll_angle")
         # keep only what the step needs (every output column costs a column of the fused product):
         # seat accelerations, the ISO filter outputs, the chassis-side bar rotation and rate of each
         # link, the gyro rates, and in "state" mode all of q, qd (the renderer reads the state: coords)
@@ -87,7 +98,8 @@ class RideTask:
                      + rotc + ratec + iso)
         else:
             first = [f"q_{c}" for c in COORDS] + [f"qd_{c}" for c in COORDS] + iso
-        order = first + [nm for nm in names if nm in keep and nm not in first]
+        last = OBJECTIVE_OUTPUTS  # one run of columns at the end (envs/objectives.py reads it)
+        order = first + [nm for nm in names if nm in keep and nm not in first] + list(last)
         pos = {nm: i for i, nm in enumerate(names)}
         sel = [pos[nm] for nm in order]
         names = order

@@ -10,6 +10,7 @@ from torsioride_env.envs.render import RideRenderer
 from ._blas import blas_limited
 from ._common import RideFace, get_core, info_arrays, info_row, make_spaces, post_info_row
 from .core import DEFAULT_CT_RANGE, RideConfig
+from .objectives import ObjectiveLog, objective_info
 from .sensing import preview_line, sensor_line
 
 
@@ -175,7 +176,8 @@ class TorsioRideEnv(RideFace, gym.Env):
                  dt=0.005, episode_s=30.0, preroll_s=5.0, ct_range=DEFAULT_CT_RANGE, actuator_lag=0.015,
                  obs_mode="sensors", a_ref=1.0, w_rot=0.0, w_travel=0.0, w_rate=0.0, render_mode=None,
                  kernel=None, end_stops=True, stop_clearance=None, params_seed=None, params_spread=0.15,
-                 sensor_noise=1.0, sensor_bias=1.0, sensor_delay=1, preview=False, preview_points=8):
+                 sensor_noise=1.0, sensor_bias=1.0, sensor_delay=1, preview=False, preview_points=8,
+                 cost=None, cost_limit=None):
         self.config = RideConfig(axle=axle, load=load, speed_kmh=speed_kmh, roughness=roughness,
                                  control_period=control_period, dt=dt, episode_s=episode_s, preroll_s=preroll_s,
                                  ct_range=tuple(ct_range) if np.ndim(ct_range) == 1 else ct_range,
@@ -197,6 +199,7 @@ class TorsioRideEnv(RideFace, gym.Env):
         self._renderer = None  # render.RideRenderer (rgb_array mode), made at the first reset
         self._sensors = sensor_line(self.core, 1)  # noise, bias, delay of the "sensors" track (envs.sensing)
         self._preview = preview_line(self.core, 1)  # the front-axle history (preview=True; envs.sensing)
+        self._obj = ObjectiveLog(self.core, 1, cost, cost_limit)  # road holding, roll, energy, cost (envs.objectives)
 
     # ------------------------------------------------------------------ public helpers
     def passive_action(self) -> np.ndarray:
@@ -243,6 +246,13 @@ class TorsioRideEnv(RideFace, gym.Env):
         lo, hi = max(0, j - int(round(behind_s / dt))), min(c.n_record, j + int(round(ahead_s / dt)) + 1)
         return (np.arange(lo, hi) - j) * dt, np.array(st.W[0, lo:hi, :2])
 
+    def episode_objectives(self) -> dict:
+        """Road holding, roll and energy of the episode so far (what ``info`` carries at its end;
+        :mod:`torsioride_env.metrics`), with ``episode_cost`` when a cost is set."""
+        if self._st is None:
+            raise gym.error.ResetNeeded("call reset() first")
+        return objective_info(self._obj.summary(self._st), 0)
+
     def ct_from_unit(self, u) -> np.ndarray:
         """Damping (N m s/rad) of ``damping_link`` observation entries."""
         c = self.core
@@ -257,6 +267,7 @@ class TorsioRideEnv(RideFace, gym.Env):
         if self._st is None:
             self._st = core.new_state(1)
         out = core.reset_rows(self._st, np.array([0]), [self.np_random], [seed])
+        self._obj.reset([0])
         met = core.metrics(out, self._st)
         self._last = out[0].copy()
         obs = core.observe(out[:1], self._st.c_app[:1])
@@ -268,7 +279,10 @@ class TorsioRideEnv(RideFace, gym.Env):
 
                 self._renderer = RideRenderer(self)
             self._renderer.reset()
-        return obs[0], info_row(info_arrays(core, None, met), 0)
+        info = info_row(info_arrays(core, None, met), 0)
+        if self._obj.cost is not None:
+            info["cost"], info["episode_cost"] = 0.0, 0.0
+        return obs[0], info
 
     def step(self, action):
         if self._st is None:
@@ -294,8 +308,16 @@ class TorsioRideEnv(RideFace, gym.Env):
         self._last = out[0].copy()
         if self._renderer is not None:
             self._renderer.record(info["episode_time"], info["seat_acc"])
+        obj = self._obj
+        obj.record(out, st)
+        if obj.cost is not None:
+            info["cost"] = float(obj.step_cost(out, st)[0])
+            info["episode_cost"] = float(obj.ep_cost[0])
         n = self.config.episode_steps
-        return obs[0], reward, False, n is not None and int(st.ep[0]) >= n, info
+        truncated = n is not None and int(st.ep[0]) >= n
+        if truncated:
+            info.update(objective_info(obj.summary(self._st), 0))
+        return obs[0], reward, False, truncated, info
 
     def render(self):
         if self.render_mode is None:

@@ -10,6 +10,7 @@ from gymnasium.vector.utils import batch_space
 from ._blas import blas_limited
 from ._common import RideFace, get_core, info_arrays, make_spaces, post_info, row_seeds, with_masks
 from .core import RideConfig
+from .objectives import ObjectiveLog
 from .sensing import preview_line, sensor_line
 from .torsioride import check_action, check_spec_steps
 
@@ -40,6 +41,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if "ct_range" in kwargs and np.ndim(kwargs["ct_range"]) == 1:
             kwargs["ct_range"] = tuple(kwargs["ct_range"])
+        cost, cost_limit = kwargs.pop("cost", None), kwargs.pop("cost_limit", None)
         unknown = set(kwargs) - set(RideConfig.__dataclass_fields__)
         if unknown:
             raise TypeError(f"unexpected keyword arguments {sorted(unknown)}")
@@ -66,6 +68,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         self._sensors = sensor_line(self.core, self.num_envs)  # noise, bias, delay of the "sensors" track
         self._preview = preview_line(self.core, self.num_envs)  # the front-axle history (preview=True)
         self._obs_last = None  # the last observation returned (kept for rows a masked reset leaves alone)
+        self._obj = ObjectiveLog(self.core, self.num_envs, cost, cost_limit)  # objectives and cost (envs.objectives)
 
     def passive_action(self) -> np.ndarray:
         return np.tile(self.core.a_passive, (self.num_envs, 1))
@@ -93,6 +96,7 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
                 raise ValueError("options['reset_mask'] must be a bool array of shape (num_envs,) with a True")
             rows = np.nonzero(mask)[0]
         self._out_last[rows] = self._reset_rows(rows, [seeds[r] for r in rows])
+        self._obj.reset(rows)
         if N == 1:
             self._out_last[1:] = self._out_last[:1]
         self._autoreset[rows] = False
@@ -100,6 +104,9 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         self._si = None
         obs, info = self._result_obs_info(self._out_last, None)
         obs = self._sensed(obs, rows, None)
+        if self._obj.cost is not None:
+            info.update(cost=np.zeros(N), _cost=self._ones, episode_cost=self._obj.ep_cost.copy(),
+                        _episode_cost=self._ones)
         return obs, info
 
     def _sensed(self, obs, reset_rows, step_rows) -> np.ndarray:
@@ -188,7 +195,14 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
             reward[step_rows] = r[:n]
             for k in terms:
                 terms[k][step_rows] = t[k][:n]
+        obj = self._obj
+        if len(step_rows) == N:
+            obj.record(out_full, st)
+        elif len(step_rows):
+            obj.record_rows(out_full, st, step_rows)
+        cost = obj.step_cost(out_full, st, step_rows) if obj.cost is not None else None
         if len(reset_rows):
+            obj.reset(reset_rows)
             out = self._reset_rows(reset_rows, [None] * len(reset_rows))
             out_full[reset_rows] = out
             power[reset_rows] = 0.0
@@ -202,7 +216,26 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         truncated = self._truncated()
         truncated[reset_rows] = False
         self._autoreset = terminated | truncated
+        self._objective_info(info, cost, truncated)
         return obs, reward, terminated, truncated, info
+
+    def episode_objectives(self) -> dict:
+        """Road holding, roll and energy of every vehicle's episode so far (arrays over vehicles;
+        what ``info`` carries at an episode's end, :mod:`torsioride_env.metrics`), with
+        ``episode_cost`` when a cost is set."""
+        return self._obj.summary(self._st)
+
+    def _objective_info(self, info: dict, cost, ended: np.ndarray) -> None:
+        """Add this step's cost (all vehicles) and, for the vehicles whose episode ``ended``, the
+        episode's objectives (with Gymnasium's masks) to ``info``."""
+        obj = self._obj
+        if cost is not None:
+            info.update(cost=cost, _cost=self._ones, episode_cost=obj.ep_cost.copy(), _episode_cost=self._ones)
+        if ended.any():
+            for k, v in obj.summary(self._st).items():
+                if k != "episode_cost":
+                    info[k] = with_masks(v, ended)
+                    info["_" + k] = ended
 
     def _step_all(self, actions):
         """Every vehicle steps (no autoreset due): the core's compiled ``post`` computes the
@@ -211,6 +244,9 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         N = self.num_envs
         out, si = core.advance(st, actions if N > 1 else np.vstack([actions, actions]), check=False)
         obs, met = core.post(out, st, si)
+        obj = self._obj
+        obj.record(out, st)
+        cost = obj.step_cost(out, st) if obj.cost is not None else None
         obs = obs[:N]
         obs = self._sensed(obs, None, self._all_rows)
         info = post_info(core, out, st, si, met, N)
@@ -218,7 +254,9 @@ class TorsioRideVectorEnv(RideFace, VectorEnv):
         terminated = np.zeros(N, dtype=bool)
         truncated = self._truncated()
         self._autoreset = terminated | truncated
-        return obs, info["reward_comfort"].copy(), terminated, truncated, with_masks(info, self._ones)
+        info = with_masks(info, self._ones)
+        self._objective_info(info, cost, truncated)
+        return obs, info["reward_comfort"].copy(), terminated, truncated, info
 
     _si = None
 
