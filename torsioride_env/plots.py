@@ -4,7 +4,7 @@ their one-third-octave band view and the paper's Fig. 2.
 Print rules, the same for every figure: 7 in wide (a two-column journal page), every text
 >= 7 pt, at most 4 lines per panel (more controllers are spread over several rows of panels,
 each row repeating the reference, e.g. passive); the file type is the path's extension
-(.pdf, .svg, .png; PNG at 200 dpi).  Units: frequency Hz; PSDs (m/s^2)^2/Hz for x, y, z,
+(.pdf, .svg, .png; PNG at 300 dpi); colours from the Okabe-Ito palette.  Units: frequency Hz; PSDs (m/s^2)^2/Hz for x, y, z,
 (rad/s^2)^2/Hz for roll, pitch; band rms m/s^2, rad/s^2.
 """
 
@@ -19,7 +19,9 @@ WIDTH_IN = 7.0
 MIN_FONT_PT = 7.0
 MAX_LINES = 4
 FORMATS = (".pdf", ".svg", ".png")
-PNG_DPI = 200
+PNG_DPI = 300
+#: the Okabe-Ito colour-blind-safe palette (Okabe & Ito 2008), black first: every figure's colours
+OKABE_ITO = ("#000000", "#E69F00", "#56B4E9", "#009E73", "#F0E442", "#0072B2", "#D55E00", "#CC79A7")
 AXES = ("x", "y", "z", "roll", "pitch")
 UNITS = ("(m/s²)²/Hz",) * 3 + ("(rad/s²)²/Hz",) * 2
 RMS_UNITS = ("m/s²",) * 3 + ("rad/s²",) * 2
@@ -27,8 +29,10 @@ STYLE = {"font.size": 7.5, "axes.titlesize": 7.5, "axes.labelsize": 7.5, "xtick.
          "ytick.labelsize": 7.0, "legend.fontsize": 7.0, "figure.titlesize": 8.0, "lines.linewidth": 1.0,
          "axes.linewidth": 0.6, "grid.linewidth": 0.4, "savefig.bbox": "standard"}
 #: line styles of the controllers of one panel (the reference first: black, solid)
-_STYLES = (dict(color="k", lw=1.3), dict(color="tab:red", ls="--"), dict(color="tab:blue", ls="-."),
-           dict(color="tab:green", ls=":", lw=1.3))
+_STYLES = (dict(color=OKABE_ITO[0], lw=1.3), dict(color=OKABE_ITO[6], ls="--"), dict(color=OKABE_ITO[5], ls="-."),
+           dict(color=OKABE_ITO[3], ls=":", lw=1.3))
+#: markers of the controllers of a scatter (with the palette's colours after black)
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 
 @contextmanager
@@ -210,3 +214,27 @@ def seat_figures(signals: dict, path, title: str, ref: str | None = "passive") -
     for fig, p in zip(figs, out):
         save(fig, p)
     return out
+
+
+def pareto_figure(curve: dict, factors, points: dict, title: str, labels: dict):
+    """The trade-off of ``evaluate.py --pareto``: A(8) against ``road_holding.dlc_rms`` (left) and
+    against ``travel.rms_rad`` (right).  ``curve`` {metric: values over the constant-damping
+    levels ``factors`` (x nominal)}, ``points`` {controller: {metric: value}}, ``labels`` {metric: axis label}."""
+    xs = ("road_holding.dlc_rms", "travel.rms_rad")
+    with _style():
+        fig, axs = new_figure(1, 2, 2.6, top_in=0.5, bottom_in=0.5, right_in=1.5, wspace=0.3)
+        for ax, xm in zip(axs[0], xs):
+            ax.plot(curve[xm], curve["A8"], color=OKABE_ITO[0], lw=1.0, marker=".", ms=3,
+                    label="constant damping")
+            for f, x, y in zip(factors, curve[xm], curve["A8"]):
+                if any(abs(f - g) < 1e-9 * g for g in (0.1, 1.0, 10.0)):
+                    ax.annotate(f"{f:g}x", (x, y), xytext=(3, 3), textcoords="offset points", fontsize=7)
+            for k, (name, p) in enumerate(points.items()):
+                ax.plot([p[xm]], [p["A8"]], ls="none", marker=_MARKERS[k % len(_MARKERS)], ms=5,
+                        color=OKABE_ITO[1 + k % (len(OKABE_ITO) - 1)], label=name)
+            ax.set_xlabel(labels[xm])
+            ax.set_ylabel(labels["A8"])
+            ax.grid(alpha=0.3)
+        axs[0, 1].legend(loc="center left", bbox_to_anchor=(1.03, 0.5), frameon=False, borderaxespad=0.0)
+        fig.suptitle(title, y=1 - 0.08 / fig.get_figheight(), va="top")
+    return fig

@@ -78,7 +78,7 @@ def _from_json(path: Path, seeds: list[int]) -> list[float]:
 
     d = read_json(path, "evaluation JSON")
     try:
-        rec = d["controllers"]["policy"]
+        rec = d["controllers"][d["config"].get("policy_label") or "policy"]
         got = rec.get("seeds") or d["config"]["seeds"]
         vals = rec.get("per_terrain") or rec["A8_per_episode"]
     except (KeyError, TypeError):

@@ -24,10 +24,12 @@ from pathlib import Path
 
 from agents.benchmark.aggregate import main_aggregate
 from agents.benchmark.grid import main_grid
+from agents.benchmark.pareto import sweep as pareto_sweep
+from agents.benchmark.pareto import write_pareto
 from agents.benchmark.suites import POLICY_ENV_KEYS, controller_results, policy_env_overrides, run_controllers  # noqa: F401 (POLICY_ENV_KEYS re-exported)
 from agents.benchmark.yardsticks import add_bound, track_label, yardstick_report
 from agents.evaluation.design import parse_design
-from agents.evaluation.episodes import eval_seeds, format_table
+from agents.evaluation.episodes import cost_summary, eval_seeds, format_objectives, format_table, policy_label, relabel
 from agents.evaluation.outputs import check_paths, write_requested
 from agents.learning.policies import load_policy
 from agents.runs.errors import AgentError
@@ -35,6 +37,7 @@ from agents.runs.files import RunFileError
 from torsioride_env import paper
 from torsioride_env.control.registry import BUILTIN
 from torsioride_env.envs.config import AXLES  # the environment's own lists
+from torsioride_env.metrics import COSTS
 from torsioride_env.params import LOADS
 from torsioride_env.sb3 import EVAL_SEED_BASE
 
@@ -78,6 +81,17 @@ def parse_args(argv, prog: str = "torsioride-evaluate"):
     p.add_argument("--aggregate", action="store_true", help="rliable aggregate of the --runs groups over seeds")
     p.add_argument("--baseline", default=None, metavar="NAME",
                    help="--aggregate: probability of improvement over this group or built-in controller")
+    p.add_argument("--pareto", default=None, metavar="PATH.{pdf,svg,png}",
+                   help="the trade-off: constant damping 0.1x-10x nominal (15 levels) and every evaluated controller, "
+                        "A(8) against road_holding.dlc_rms and travel.rms_rad; the numbers in STEM.csv")
+    p.add_argument("--cost", default=None, choices=tuple(COSTS),
+                   help="constrained task: the environment's cost signal (with --cost-limit); the JSON reports each "
+                        "controller's episode cost and whether it keeps the limit")
+    p.add_argument("--cost-limit", type=float, default=None, metavar="L",
+                   help="the cost's limit: DLC (1) for tire_load, rad for travel, LTR (1) for roll")
+    p.add_argument("--label", default=None, metavar="NAME",
+                   help="name of the --policy agent in the tables and files (default: pretrained:FOLDER or the "
+                        "run folder's name)")
     p.add_argument("--trust-pickle", action="store_true",
                    help="allow a policy folder's pickled files (old format: they can run arbitrary code)")
     return p.parse_args(argv)
@@ -99,6 +113,12 @@ def _check_args(args) -> str | None:
         return "--aggregate needs --runs GLOB and --runs needs --aggregate"
     if args.baseline is not None and not args.aggregate:
         return "--baseline applies to --aggregate only"
+    if (args.cost is None) != (args.cost_limit is None):
+        return "--cost and --cost-limit go together"
+    if args.cost_limit is not None and not (math.isfinite(args.cost_limit) and args.cost_limit >= 0):
+        return f"--cost-limit must be a finite number >= 0, got {args.cost_limit}"
+    if args.label is not None and args.policy is None:
+        return "--label names the --policy agent: give --policy"
     for name, v in (("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)):
         if v is not None and not (math.isfinite(v) and v > 0):
             return f"{name} must be a finite number > 0, got {v}"
@@ -156,6 +176,8 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
         base["speed_kmh"] = args.speed_kmh
     if args.episode_s is not None:
         base["episode_s"] = args.episode_s
+    if args.cost is not None:
+        base.update(cost=args.cost, cost_limit=args.cost_limit)
     seeds = eval_seeds(args.episodes, args.seed)
     design = parse_design(args.design)
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731 - progress on stderr
@@ -171,19 +193,31 @@ def evaluate(args, names, prog: str = "torsioride-evaluate") -> int:
     run = run_controllers([n for n in names if n != "bound"], base, seeds, policy, design, record_seat=record,
                           jobs=args.jobs, log=log, track=args.obs, record_schedules=want_bound)
     bound_record = add_bound(run, base, args.obs, seeds, args.bound_seconds, log) if want_bound else None
+    label = policy_label(args, names) if policy is not None else None
+    if label is not None:
+        relabel(run, "policy", label)
     results = controller_results(run)
     if bound_record is not None:
         results["bound"]["bound"] = bound_record
+    if args.cost is not None:
+        for n, r in results.items():
+            r["cost"] = cost_summary(run["episodes"][n], args.cost, args.cost_limit)
     tracks = dict(run.get("obs_modes", {}))
     c = run["config"]  # the environment's validated configuration
     config = {"axle": args.axle, "load": args.load, "speed_kmh": c.speed_kmh,
               "episodes": args.episodes, "seeds": seeds, "terrain_seeds": seeds, "env_kwargs": base,
               "episode_s": c.episode_s, "control_period": c.control_period, "actuator_lag": c.actuator_lag,
               "ct_range": c.ct_range, "envs": run["envs"], "policy": args.policy, "design": design,
-              "statistics": STATISTICS_NOTE}
+              "statistics": STATISTICS_NOTE, "policy_label": label}
     print(f"TorsioRide-v0 axle={args.axle} load={args.load}, {args.episodes} evaluation terrains "
           f"(seeds {seeds[0]}..{seeds[-1]}), track {track_label(args.obs)}")
     print(yardstick_report(results, tracks, config, args.obs, format_table))
+    print(format_objectives(results))
+    if args.pareto:
+        title = f"axle={args.axle}, {args.load}, {c.speed_kmh:g} km/h, {args.episodes} terrains"
+        log("constant-damping sweep (--pareto) ...")
+        for path in write_pareto(args.pareto, pareto_sweep(base, seeds, log=log), results, title):
+            print(f"wrote {path}")
     if args.json:
         Path(args.json).write_text(json.dumps({"controllers": results, "config": config}, indent=2, default=float))
         print(f"wrote {args.json}")

@@ -12,9 +12,12 @@ Aggregation over episodes of equal length: rms values are combined as
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 import torsioride_env  # noqa: F401  (registers the TorsioRide ids)
+from torsioride_env import metrics
 from torsioride_env.control.face import env_config
 from torsioride_env.sb3 import EVAL_SEED_BASE
 
@@ -110,6 +113,7 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
                             "stop_hits": int(_row(infos["travel"], i)["stop_hits"]) if "travel" in infos else None,
                             "stop_hits_link": (np.asarray(infos["stop_hits_link"])[i].tolist()
                                                if "stop_hits_link" in infos else None)}
+                final[i].update(_objectives(infos, i))
             done |= ended
     finally:
         if own:
@@ -123,12 +127,60 @@ def run_episodes(controller, env_kwargs: dict, seeds: list[int], record_seat: bo
         final[i]["travel_rms"] = float(np.sqrt(travel_sq[i] / st[i]))
         final[i]["travel_max"] = float(travel_max[i])
         final[i]["travel_axle"] = _per_axle(links, link_sq[i] / st[i], link_max[i], final[i].pop("stop_hits_link"))
+        if "energy" in final[i]:
+            final[i]["energy"]["damper_power_rms_W"] = final[i]["damper_power_rms"]
     out = {"episodes": final}
     if record_seat and seat:
         # (n, T, k) per signal; equal-length episodes (the evaluation's); "seat" = the raw seat_acc
         out["signals"] = {k: np.stack([s[k] for s in seat], axis=1) for k in seat[0]}
         out["seat"] = out["signals"]["seat_acc"]
     return out
+
+
+#: the objective groups of the environment's episode-end info (torsioride_env.metrics)
+OBJECTIVE_INFO = ("road_holding", "roll", "energy")
+
+
+def _objectives(infos: dict, i: int) -> dict:
+    """Vehicle i's episode-end objectives (road holding, roll, energy; the episode cost when the
+    environment has a cost: ``cost`` {"name", "limit", "episode_cost"})."""
+    out = {g: _row(infos[g], i) for g in OBJECTIVE_INFO if g in infos}
+    if "episode_cost" in infos:
+        out["episode_cost"] = float(np.asarray(infos["episode_cost"])[i])
+    return out
+
+
+def _objective_summary(episodes: list[dict]) -> dict:
+    """The objectives over the episodes: rms values as the rms over the episodes, peaks as the
+    largest, shares and means as the mean (:mod:`torsioride_env.metrics` names); None without data."""
+    def q(vals):
+        return float(np.sqrt(np.mean(np.square(vals))))
+
+    if any(g not in e for e in episodes for g in OBJECTIVE_INFO):
+        return {"road_holding": None, "roll": None, "energy": None}
+    rh = [e["road_holding"] for e in episodes]
+    ro = [e["roll"] for e in episodes]
+    en = [e["energy"] for e in episodes]
+    out = {"road_holding": {"dlc_rms": q([r["dlc_rms"] for r in rh]), "dlc_peak": max(r["dlc_peak"] for r in rh),
+                            "lift_off_share": float(np.mean([r["lift_off_share"] for r in rh]))},
+           "roll": {"angle_rms_rad": q([r["angle_rms_rad"] for r in ro]),
+                    "angle_peak_rad": max(r["angle_peak_rad"] for r in ro),
+                    "ltr_peak": max(r["ltr_peak"] for r in ro), "ltr_rms": q([r["ltr_rms"] for r in ro])},
+           "energy": {"damper_power_mean_W": float(np.mean([r["damper_power_mean_W"] for r in en])),
+                      "damper_energy_J": float(np.mean([r["damper_energy_J"] for r in en]))}}
+    if all(r.get("damper_power_rms_W") is not None for r in en):
+        out["energy"]["damper_power_rms_W"] = q([r["damper_power_rms_W"] for r in en])
+    return out
+
+
+def cost_summary(episodes: list[dict], cost: str, limit: float) -> dict | None:
+    """Episode costs of a constrained evaluation: mean and largest over the episodes and whether
+    every episode kept the limit (cost 0); None when the episodes carry no cost."""
+    c = [e.get("episode_cost") for e in episodes]
+    if any(v is None for v in c):
+        return None
+    return {"name": cost, "limit": float(limit), "episode_cost_mean": float(np.mean(c)),
+            "episode_cost_max": float(max(c)), "kept": bool(max(c) == 0.0), "episodes_kept": int(sum(v == 0.0 for v in c))}
 
 
 def _per_axle(links, ms, peak, hits) -> dict:
@@ -181,6 +233,7 @@ def summarise(episodes: list[dict]) -> dict:
                        if episodes[0]["travel_max"] is not None else None),
         # bar travel (chassis-side bar of each suspended link, rad) and end-stop hits (all bars, summed)
         "travel": _travel(episodes),
+        **_objective_summary(episodes),
         "A8_per_episode": [e["A8"] for e in episodes],
         "seeds": [e["seed"] for e in episodes],
     }
@@ -216,3 +269,59 @@ def format_table(results: dict) -> str:
     lines.append("weighted rms: m/s^2 (x, y, z; Wd, Wd, Wk), rad/s^2 (roll, pitch; We); a_v, A(8) in m/s^2; "
                  "dA8 against passive")
     return "\n".join(lines)
+
+
+#: the columns of :func:`format_objectives` (torsioride_env.metrics names)
+OBJECTIVE_COLUMNS = ("road_holding.dlc_rms", "road_holding.dlc_peak", "road_holding.lift_off_share",
+                     "roll.angle_rms_rad", "roll.ltr_rms", "roll.ltr_peak", "travel.rms_rad", "travel.peak_rad",
+                     "energy.damper_power_mean_W", "energy.damper_energy_J")
+
+
+def format_objectives(results: dict) -> str:
+    """Plain-text table of road holding, roll, travel and energy per controller (the
+    :mod:`torsioride_env.metrics` labels and units; episode cost and limit when evaluated with one)."""
+    w = max([15] + [len(n) + 1 for n in results])
+    cols = [metrics.BY_NAME[m] for m in OBJECTIVE_COLUMNS]
+    head = f"{'controller':<{w}}" + "".join(f"{m.short:>10}" for m in cols)
+    units = f"{'':<{w}}" + "".join(f"{'[' + m.unit + ']':>10}" for m in cols)
+    cost = any(r.get("cost") for r in results.values())
+    if cost:
+        head += f"{'cost':>10}{'kept':>6}"
+    lines = [head, units, "-" * len(head)]
+    for name, r in results.items():
+        line = f"{name:<{w}}"
+        for m in cols:
+            v = metrics.lookup(r, m.name)
+            line += f"{'n/a':>10}" if v is None else (f"{v:10.0f}" if m.unit in ("W", "J") else f"{v:10.4f}")
+        c = r.get("cost")
+        if cost:
+            line += f"{'n/a':>10}{'':>6}" if not c else f"{c['episode_cost_mean']:10.4g}{'yes' if c['kept'] else 'no':>6}"
+        lines.append(line)
+    if cost:
+        c = next(r["cost"] for r in results.values() if r.get("cost"))
+        lines.append(f"cost {c['name']} over the limit {c['limit']:g}: mean episode cost (sum of the per-step "
+                     "excess); kept: every episode's cost is 0")
+    return "\n".join(lines)
+
+
+def policy_label(args, taken=()) -> str:
+    """The name of an evaluated agent: ``--label``, else what it is: ``pretrained:FOLDER`` for a
+    shipped agent (``pretrained[:VARIANT]`` -> ``pretrained:AXLE_LOAD[_VARIANT]``), else the run
+    folder's name (of a ``.zip``: its folder's); prefixed ``policy:`` if a built-in has that name."""
+    if args.label:
+        return args.label
+    spec = str(args.policy)
+    if spec == "pretrained" or spec.startswith("pretrained:"):
+        variant = spec.partition(":")[2]
+        label = f"pretrained:{args.axle}_{args.load}" + (f"_{variant}" if variant else "")
+    else:
+        p = Path(spec)
+        label = (p.parent.name if p.suffix == ".zip" else p.name) or spec
+    return f"policy:{label}" if label in taken else label
+
+
+def relabel(run: dict, old: str, new: str) -> None:
+    """Rename controller ``old`` to ``new`` in every per-controller block of a run, in place (order kept)."""
+    for k, v in run.items():
+        if isinstance(v, dict) and old in v:
+            run[k] = {(new if n == old else n): x for n, x in v.items()}

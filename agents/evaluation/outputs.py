@@ -139,7 +139,7 @@ def check_paths(args) -> str | None:
     """The one-line error of an output path that cannot be written (missing folder, unknown
     format), or None; checked before anything runs."""
 
-    for opt in ("json", "plot", "csv", "export_signals"):
+    for opt in ("json", "plot", "csv", "export_signals", "pareto"):
         path = getattr(args, opt, None)
         if path is None:
             continue
@@ -149,11 +149,12 @@ def check_paths(args) -> str | None:
     if getattr(args, "export_signals", None) is not None and Path(args.export_signals).suffix.lower() not in SIGNAL_FORMATS:
         return (f"--export-signals: unknown format {Path(args.export_signals).suffix or '(none)'!r} of "
                 f"{args.export_signals!r}; use {', '.join(SIGNAL_FORMATS)}")
-    if getattr(args, "plot", None) is not None:
-        try:
-            check_format(args.plot)
-        except ValueError as e:
-            return f"--plot: {e}"
+    for opt in ("plot", "pareto"):
+        if getattr(args, opt, None) is not None:
+            try:
+                check_format(getattr(args, opt))
+            except ValueError as e:
+                return f"--{opt}: {e}"
     return None
 
 
