@@ -117,7 +117,7 @@ def test_evaluate_policy_and_plot(smoke_run, tmp_path):
             "--episode-s", 2, "--json", tmp_path / "p.json", "--plot", png)
     assert p.returncode == 0, p.stderr[-3000:]
     d = json.loads((tmp_path / "p.json").read_text())["controllers"]
-    assert set(d) == {"passive", "skyhook", "policy"}
+    assert set(d) == {"passive", "skyhook", Path(out).name}  # the agent is named by its run folder
     assert png.is_file() and png.stat().st_size > 10_000
 
 

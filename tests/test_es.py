@@ -139,5 +139,6 @@ def test_es_learns_from_passive_and_the_folder_evaluates(tmp_path, capsys):
                "--json", str(tmp_path / "e.json")])
     assert rc == 0
     res = json.loads((tmp_path / "e.json").read_text())
-    pol = res["controllers"]["policy"]
+    assert res["config"]["policy_label"] == "es"  # the run folder's name
+    pol = res["controllers"]["es"]
     assert pol["change_vs_passive"]["mean"] < 0

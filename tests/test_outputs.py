@@ -11,7 +11,7 @@ import pytest
 from agents.cli import evaluate as evaluate_cli
 from agents.evaluation import outputs
 from agents.evaluation.episodes import AXES
-from torsioride_env import plots
+from torsioride_env import metrics, plots
 
 
 # ------------------------------------------------------------------------- --csv, --export-signals
@@ -33,8 +33,11 @@ def test_csv_one_row_per_controller_and_terrain(evaluated):
     df = pd.read_csv(evaluated["csv"])
     doc = json.loads(evaluated["json"].read_text())["controllers"]
     assert len(df) == 3 * 2 and set(df["controller"]) == set(doc) == {"passive", "add", "skyhook"}
-    for col in ["A8", "a_v", "axle", "load", "obs_mode", "seed"] + [f"rms_{k}_{a}" for k in "wu" for a in AXES]:
+    for col in (["A8 [m/s^2]", "a_v [m/s^2]", "axle", "load", "obs_mode", "seed", "road_holding.dlc_rms [1]",
+                 "roll.ltr_peak [1]", "travel.rms_rad [rad]", "energy.damper_energy_J [J]"]
+                + [metrics.csv_column(f"{k}.{a}") for k in ("weighted", "unweighted") for a in AXES]):
         assert col in df.columns, col
+    assert all(c.endswith("]") for c in df.columns[df.columns.get_loc("seed") + 1:] if c not in ("steps", "terminated"))
     assert (df["axle"] == "rear").all() and set(df["seed"]) == {10000, 10001}
     # each row names the track its controller ran on (skyhook: the evaluation track, sensors by default)
     assert set(df.loc[df.controller == "skyhook", "obs_mode"]) == {"sensors"}
@@ -42,11 +45,16 @@ def test_csv_one_row_per_controller_and_terrain(evaluated):
         assert set(df.loc[df.controller == name, "obs_mode"]) == {r["obs_mode"]}
     for name, r in doc.items():  # the JSON summary is the rms over the CSV's terrains
         rows = df[df.controller == name].sort_values("seed")
-        np.testing.assert_allclose(rows["A8"], r["per_terrain"], rtol=1e-12)
-        np.testing.assert_allclose(np.sqrt(np.mean(rows["rms_w_z"] ** 2)), r["weighted"]["z"], rtol=1e-12)
+        np.testing.assert_allclose(rows["A8 [m/s^2]"], r["per_terrain"], rtol=1e-12)
+        np.testing.assert_allclose(np.sqrt(np.mean(rows["weighted.z [m/s^2]"] ** 2)), r["weighted"]["z"], rtol=1e-12)
         # a_v is the vector sum of the weighted rms (1.4 x, 1.4 y, z), per terrain
-        av = np.sqrt((1.4 * rows["rms_w_x"]) ** 2 + (1.4 * rows["rms_w_y"]) ** 2 + rows["rms_w_z"] ** 2)
-        np.testing.assert_allclose(rows["a_v"], av, rtol=1e-9)
+        av = np.sqrt((1.4 * rows["weighted.x [m/s^2]"]) ** 2 + (1.4 * rows["weighted.y [m/s^2]"]) ** 2
+                     + rows["weighted.z [m/s^2]"] ** 2)
+        np.testing.assert_allclose(rows["a_v [m/s^2]"], av, rtol=1e-9)
+        # the road-holding and roll figures of the summary are those of the terrains
+        np.testing.assert_allclose(np.sqrt(np.mean(rows["road_holding.dlc_rms [1]"] ** 2)),
+                                   r["road_holding"]["dlc_rms"], rtol=1e-12)
+        assert rows["roll.ltr_peak [1]"].max() == r["roll"]["ltr_peak"]
 
 
 def test_exported_signals_are_what_the_metrics_say(evaluated):
@@ -63,10 +71,10 @@ def test_exported_signals_are_what_the_metrics_say(evaluated):
         np.testing.assert_allclose(s["t"][[0, -1]], [0.01, 1.0])
         for e, seed in enumerate(s["seeds"]):
             row = df[(df.controller == name) & (df.seed == seed)].iloc[0]
-            rms_u = np.sqrt(np.mean(s["seat_unweighted"][e] ** 2, axis=0))
+            rms_u = np.sqrt(np.mean(s["seat_band_limited"][e] ** 2, axis=0))
             rms_w = np.sqrt(np.mean(s["seat_weighted"][e] ** 2, axis=0))
-            np.testing.assert_allclose(rms_u, [row[f"rms_u_{a}"] for a in AXES], rtol=1e-9)
-            np.testing.assert_allclose(rms_w, [row[f"rms_w_{a}"] for a in AXES], rtol=1e-9)
+            np.testing.assert_allclose(rms_u, [row[metrics.csv_column(f"unweighted.{a}")] for a in AXES], rtol=1e-9)
+            np.testing.assert_allclose(rms_w, [row[metrics.csv_column(f"weighted.{a}")] for a in AXES], rtol=1e-9)
             # the raw signal is not the band-limited one (0.4-100 Hz), but close to it on 1 s
             raw = np.sqrt(np.mean(s["seat_acc"][e] ** 2, axis=0))
             assert np.all(np.abs(raw / rms_u - 1) < 0.5) and not np.allclose(raw, rms_u, rtol=1e-6)
@@ -80,7 +88,7 @@ def test_signal_formats_round_trip(evaluated, tmp_path, ext):
 
     m = loadmat(evaluated["mat"], simplify_cells=True)
     sets = {n: {k: np.asarray(m[n][k]) for k in ("t", "seeds", "links", "seat_acc", "seat_weighted",
-                                                     "seat_unweighted", "ct_applied")} for n in m["controllers"]}
+                                                     "seat_band_limited", "ct_applied")} for n in m["controllers"]}
     path = tmp_path / f"s{ext}"
     outputs.write_signals(path, sets)
     if ext == ".npz":
@@ -91,9 +99,9 @@ def test_signal_formats_round_trip(evaluated, tmp_path, ext):
         import pandas as pd
         df = pd.read_csv(path, float_precision="round_trip")  # the file holds repr(float): exact
         assert len(df) == 3 * 2 * 100
-        assert {"aw_z", "au_roll", "acc_x", "ct_link3", "ct_link4"} <= set(df.columns)
+        assert {"aw_z", "ab_roll", "acc_x", "ct_link3", "ct_link4"} <= set(df.columns)
         one = df[(df.controller == "skyhook") & (df.seed == 10001)]
-        np.testing.assert_allclose(one["au_pitch"], sets["skyhook"]["seat_unweighted"][1, :, 4], rtol=1e-15)
+        np.testing.assert_allclose(one["ab_pitch"], sets["skyhook"]["seat_band_limited"][1, :, 4], rtol=1e-15)
     with pytest.raises(ValueError, match="unknown format"):
         outputs.write_signals(tmp_path / "s.txt", sets)
 

@@ -159,4 +159,4 @@ def test_preview_recipe_trains_and_its_policy_is_evaluated_with_the_preview(tmp_
                    "--episode-s", "2", "--json", str(js)], prog="evaluate.py")
     assert rc == 0, capsys.readouterr()
     res = json.loads(js.read_text())
-    assert {"policy", "lqg", "preview_lqg"} <= set(res["controllers"])
+    assert {out.name, "lqg", "preview_lqg"} <= set(res["controllers"])

@@ -283,20 +283,21 @@ def test_seeds_in_sequence_and_tensorboard_holds_a8(files, tmp_path, capsys):
     ea = EventAccumulator(tb[0])
     ea.Reload()
     tags = set(ea.Tags()["scalars"])
-    assert {"eval/A8", "eval/a_v", "eval/rms_w_x", "eval/rms_w_z", "eval/damper_power", "eval/travel_rms"} <= tags
+    assert {"eval/A8", "eval/a_v", "eval/weighted.x", "eval/weighted.z", "eval/energy.damper_power_mean_W",
+            "eval/travel.rms_rad", "eval/road_holding.dlc_rms", "eval/roll.ltr_peak"} <= tags
     get = {t: {e.step: e.value for e in ea.Scalars(t)} for t in tags if t.startswith("eval/")}
     assert sorted(get["eval/A8"]) == [64, 128]
     for s in (64, 128):  # one validation episode: A(8) = a_v sqrt(T / 8 h), a_v = the weighted vector sum
         np.testing.assert_allclose(get["eval/A8"][s], a8(get["eval/a_v"][s]), rtol=1e-5)
-        np.testing.assert_allclose(get["eval/a_v"][s], vector_sum(get["eval/rms_w_x"][s], get["eval/rms_w_y"][s],
-                                                                 get["eval/rms_w_z"][s]), rtol=1e-5)
-        assert get["eval/damper_power"][s] > 0 and get["eval/travel_rms"][s] > 0
-    log = np.atleast_1d(np.genfromtxt(Path(runs[0]) / "eval_log.csv", delimiter=",", names=True))
-    np.testing.assert_allclose(log["A8"], [get["eval/A8"][s] for s in (64, 128)], rtol=1e-5)
+        np.testing.assert_allclose(get["eval/a_v"][s], vector_sum(get["eval/weighted.x"][s], get["eval/weighted.y"][s],
+                                                                 get["eval/weighted.z"][s]), rtol=1e-5)
+        assert get["eval/energy.damper_power_mean_W"][s] > 0 and get["eval/travel.rms_rad"][s] > 0
     import pandas as pd
 
+    log = pd.read_csv(Path(runs[0]) / "eval_log.csv")
+    np.testing.assert_allclose(log["A8 [m/s^2]"], [get["eval/A8"][s] for s in (64, 128)], rtol=1e-5)
     prog = pd.read_csv(Path(runs[0]) / "tb" / "ppo_1" / "progress.csv")
-    np.testing.assert_allclose(prog["eval/A8"].dropna(), log["A8"], rtol=1e-5)
+    np.testing.assert_allclose(prog["eval/A8"].dropna(), log["A8 [m/s^2]"], rtol=1e-5)
     # a resumed run logs on in the same TensorBoard folder; the first CSV log is kept
     assert train(["--resume", runs[0], "--timesteps", "128", "--final-episodes", "1", "--no-progress"],
                  prog="train.py") == 0

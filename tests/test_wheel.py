@@ -70,8 +70,9 @@ def test_wheel_in_fresh_venv_runs_from_another_folder(wheel, tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     print(p.stdout)
     res = json.loads((elsewhere / "r.json").read_text())["controllers"]
-    assert {"passive", "best_constant", "lqg", "policy"} <= set(res)  # the headline agent: sensors track
-    assert res["policy"]["A8"] < res["passive"]["A8"]
+    agent = "pretrained:both_unloaded"  # the headline agent (sensors track), named by what it is
+    assert {"passive", "best_constant", "lqg", agent} <= set(res)
+    assert res[agent]["A8"] < res["passive"]["A8"]
     h = subprocess.run([str(bindir / "torsioride-train"), "--help"], cwd=elsewhere, env=env, capture_output=True,
                        text=True, timeout=300)
     assert h.returncode == 0 and "--resume" in h.stdout and "--save-replay-buffer" in h.stdout

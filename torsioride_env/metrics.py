@@ -119,3 +119,17 @@ def flatten(d: dict, names=None) -> dict:
         if v is not None:
             out[n] = v
     return out
+
+
+def from_info(info: dict, i: int | None = None) -> dict:
+    """The nested metric layout of an environment's episode-end ``info`` (row ``i`` of a vector
+    env's arrays; None: a single env's scalars): comfort from ``A8``, ``a_v``, ``rms_weighted``,
+    ``rms_unweighted``; ``travel``; the objective groups as the environment reports them."""
+    def val(v):
+        if isinstance(v, dict):
+            return {k: val(x) for k, x in v.items() if not str(k).startswith("_")}
+        return float(v if i is None else v[i]) if v is not None else None
+
+    src = {"A8": "A8", "a_v": "a_v", "weighted": "rms_weighted", "unweighted": "rms_unweighted", "travel": "travel",
+           "road_holding": "road_holding", "roll": "roll", "energy": "energy"}
+    return {k: val(info[s]) for k, s in src.items() if s in info and info[s] is not None}

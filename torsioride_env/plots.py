@@ -194,14 +194,14 @@ def fig2_figure(f: np.ndarray, psd: dict, title: str):
 
 def seat_figures(signals: dict, path, title: str, ref: str | None = "passive") -> list[Path]:
     """The three print figures of an evaluation: ``signals`` {controller: {"t": (T,) s from the
-    episode start, sample k at (k + 1) dt, "seat_weighted", "seat_unweighted": (E, T, 5)}}.
+    episode start, sample k at (k + 1) dt, "seat_weighted", "seat_band_limited": (E, T, 5)}}.
     Writes ``path`` (PSDs of the band-limited signals), ``STEM_weighted.EXT`` (PSDs of the
     ISO-weighted signals) and ``STEM_third_octave.EXT`` (weighted one-third-octave band rms);
     returns the paths."""
     path = Path(path)
     check_format(path)
     fs = {n: 1.0 / float(s["t"][0]) for n, s in signals.items()}
-    unw = {n: welch_psd(s["seat_unweighted"], fs[n]) for n, s in signals.items()}
+    unw = {n: welch_psd(s["seat_band_limited"], fs[n]) for n, s in signals.items()}
     wtd = {n: welch_psd(s["seat_weighted"], fs[n]) for n, s in signals.items()}
     nyq = 0.5 * min(fs.values())
     top = min(50.0, nyq)

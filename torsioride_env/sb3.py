@@ -67,7 +67,8 @@ TRAIN_SEED_LIMIT = 10_000  #: training terrains use seeds < 10 000
 EVAL_SEED_BASE = 10_000  #: evaluate.py / final table: seeds 10 000 + k
 VALID_SEED_BASE = 20_000  #: EvalCallback (model selection) terrains: 20 000 + k
 
-_EPISODE_KEYS = ("A8", "a_v", "rms_weighted", "rms_unweighted", "mean_damper_power", "travel_rms", "travel")
+_EPISODE_KEYS = ("A8", "a_v", "rms_weighted", "rms_unweighted", "mean_damper_power", "travel_rms", "travel",
+                 "road_holding", "roll", "energy", "episode_cost")
 
 
 def _index_info(infos: dict, i: int, keys=_EPISODE_KEYS) -> dict:

@@ -9,25 +9,26 @@ damping N m s/rad, time s (from the episode start; sample k is the control insta
 
 CSV columns (one row per controller and terrain): the identifying columns (``controller``,
 ``axle``, ``load``, ``obs_mode``, ``speed_kmh``, ``episode_s``, ``seed``: the terrain seed, and
-any extra ones the caller names, e.g. a sensing track), then ``A8``, ``a_v``, ``rms_w_AXIS``
-(ISO 2631-1 weighted rms: Wd for x, y, Wk for z, We for roll, pitch) and ``rms_u_AXIS``
-(unweighted, band-limited 0.4-100 Hz) for AXIS in x, y, z, roll, pitch, then ``steps``,
-``terminated``, ``damper_power_rms``, ``damper_power_mean`` (W), ``travel_rms``, ``travel_max`` (rad).
+any extra ones the caller names, e.g. a sensing track), then the metrics :data:`CSV_METRICS`,
+each headed ``name [unit]`` (:mod:`torsioride_env.metrics`: ``A8 [m/s^2]``, ``weighted.z [m/s^2]``,
+``unweighted.roll [rad/s^2]`` (band-limited 0.4-100 Hz), ``road_holding.dlc_rms [1]``, ...,
+``energy.damper_power_rms_W [W]``), then ``steps``, ``terminated`` and, with a cost,
+``episode_cost [1]``.
 
 Signal files, by extension:
 
 * ``.npz`` (numpy): ``controllers``, ``axes``, and per controller NAME ``NAME/t`` (T,),
-  ``NAME/seeds`` (E,), ``NAME/seat_acc``, ``NAME/seat_weighted``, ``NAME/seat_unweighted``
-  (E, T, 5), ``NAME/ct_applied`` (E, T, links) and ``NAME/links`` (link numbers, 1-4: front
+  ``NAME/seeds`` (E,), ``NAME/seat_acc``, ``NAME/seat_weighted``, ``NAME/seat_band_limited``
+  (E, T, 5; the band-limited signal, the environment's ``seat_unweighted``), ``NAME/ct_applied`` (E, T, links) and ``NAME/links`` (link numbers, 1-4: front
   left, front right, rear left, rear right): every evaluation terrain (E of them);
 * ``.mat`` (MATLAB, ``scipy.io.savemat``): one struct per controller with the same fields
   (``S = load('sig.mat'); S.passive.seat_weighted``; names made valid MATLAB identifiers,
   the original names in ``controllers``), plus ``axes`` and ``units``;
 * ``.csv``: long format, one row per controller, terrain and instant: ``controller``, ``seed``,
-  ``t``, ``acc_AXIS``, ``aw_AXIS`` (weighted), ``au_AXIS`` (band-limited), ``ct_linkI``.
+  ``t``, ``acc_AXIS``, ``aw_AXIS`` (weighted), ``ab_AXIS`` (band-limited), ``ct_linkI``.
 
-``seat_weighted`` / ``seat_unweighted`` are the environment's own ISO filter outputs: the rms of
-an episode's exported signal is the ``rms_w_*`` / ``rms_u_*`` of that terrain in the CSV.
+``seat_weighted`` / ``seat_band_limited`` are the environment's own ISO filter outputs: the rms of
+an episode's exported signal is the ``weighted.*`` / ``unweighted.*`` of that terrain in the CSV.
 """
 
 from __future__ import annotations
@@ -39,11 +40,29 @@ from pathlib import Path
 import numpy as np
 
 from agents.evaluation.episodes import AXES
+from torsioride_env import metrics
 from torsioride_env.control.face import env_config
 from torsioride_env.plots import check_format, seat_figures
 
 SIGNAL_FORMATS = (".npz", ".mat", ".csv")
 _SIGNALS = ("seat_acc", "seat_weighted", "seat_unweighted", "ct_applied")
+#: exported name of an environment signal: the band-limiting filter's output is called what it is
+EXPORT_NAMES = {"seat_unweighted": "seat_band_limited"}
+_EXPORTED = tuple(EXPORT_NAMES.get(k, k) for k in _SIGNALS)
+
+
+#: the metric columns of the --csv file, in order (torsioride_env.metrics names; header ``name [unit]``)
+CSV_METRICS = ("A8", "a_v", *(f"weighted.{a}" for a in AXES), *(f"unweighted.{a}" for a in AXES),
+               "road_holding.dlc_rms", "road_holding.dlc_peak", "road_holding.lift_off_share", "roll.angle_rms_rad",
+               "roll.angle_peak_rad", "roll.ltr_rms", "roll.ltr_peak", "travel.rms_rad", "travel.peak_rad",
+               "travel.stop_hits", "energy.damper_power_mean_W", "energy.damper_energy_J", "energy.damper_power_rms_W")
+
+
+def episode_metrics(e: dict) -> dict:
+    """One terrain's result of ``run_episodes`` as the nested metric layout of the JSON summary."""
+    d = {k: e.get(k) for k in ("A8", "a_v", "weighted", "unweighted", "road_holding", "roll", "energy")}
+    d["travel"] = {"rms_rad": e.get("travel_rms"), "peak_rad": e.get("travel_max"), "stop_hits": e.get("stop_hits")}
+    return d
 
 
 def metric_rows(episodes: dict, ident: dict) -> list[dict]:
@@ -52,11 +71,12 @@ def metric_rows(episodes: dict, ident: dict) -> list[dict]:
     rows = []
     for name, eps in episodes.items():
         for e in eps:
-            r = {"controller": name, **ident.get(name, {}), "seed": e["seed"], "A8": e["A8"], "a_v": e["a_v"]}
-            r.update({f"rms_w_{a}": e["weighted"][a] for a in AXES})
-            r.update({f"rms_u_{a}": e["unweighted"][a] for a in AXES})
-            for k in ("steps", "terminated", "damper_power_rms", "damper_power_mean", "travel_rms", "travel_max"):
-                r[k] = e.get(k)
+            r = {"controller": name, **ident.get(name, {}), "seed": e["seed"]}
+            m = episode_metrics(e)
+            r.update({metrics.csv_column(k): metrics.lookup(m, k) for k in CSV_METRICS})
+            r["steps"], r["terminated"] = e.get("steps"), e.get("terminated")
+            if "episode_cost" in e:
+                r["episode_cost [1]"] = e["episode_cost"]
             rows.append(r)
     return rows
 
@@ -76,7 +96,7 @@ def signal_set(res_signals: dict, seeds: list[int], control_period: float, links
     T = next(iter(res_signals.values())).shape[1]
     out = {"t": control_period * np.arange(1, T + 1), "seeds": np.asarray(seeds, dtype=np.int64),
            "links": np.asarray(links, dtype=np.int64) + 1}
-    out.update({k: np.asarray(res_signals[k]) for k in _SIGNALS if k in res_signals})
+    out.update({EXPORT_NAMES.get(k, k): np.asarray(res_signals[k]) for k in _SIGNALS if k in res_signals})
     return out
 
 
@@ -108,7 +128,7 @@ def write_signals(path, sets: dict) -> None:
 
         taken: set = {"controllers", "axes", "units"}
         doc = {matlab_name(n, taken): s for n, s in sets.items()}
-        units = ("t: s; seat_acc, seat_weighted, seat_unweighted: m/s^2 (x, y, z), rad/s^2 (roll, pitch); "
+        units = ("t: s; seat_acc, seat_weighted, seat_band_limited: m/s^2 (x, y, z), rad/s^2 (roll, pitch); "
                  "ct_applied: N m s/rad; arrays (terrain, time, axis)")
         savemat(path, {**doc, "controllers": np.array(names, dtype=object), "axes": np.array(AXES, dtype=object),
                        "units": units}, do_compression=True)
@@ -117,12 +137,12 @@ def write_signals(path, sets: dict) -> None:
 
 
 def _write_signal_csv(path: Path, sets: dict) -> None:
-    prefix = {"seat_acc": "acc", "seat_weighted": "aw", "seat_unweighted": "au"}
+    prefix = {"seat_acc": "acc", "seat_weighted": "aw", "seat_band_limited": "ab"}
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         head_done = False
         for name, s in sets.items():
-            keys = [k for k in _SIGNALS if k in s]
+            keys = [k for k in _EXPORTED if k in s]
             if not head_done:
                 head = ["controller", "seed", "t"]
                 for k in keys:

@@ -70,6 +70,7 @@ import numpy as np
 
 from agents.evaluation.episodes import reset_with_seeds
 from agents.learning.recipes import load_hyperparams
+from agents.learning.ridelog import CSV_HEADERS, CSV_KEYS, episode_metrics, log_validation, ride_logger
 from agents.runs.errors import AgentError
 from agents.runs.files import RunFileError, atomic_write_json, read_json
 from torsioride_env.control.base import Controller
@@ -269,11 +270,12 @@ def measured_inputs(obs_names) -> tuple[int, ...]:
 
 
 def rollout_costs(venv, W, b, mean, scale, alphas, ct_range, seeds, inputs, rates=None, kappa=None,
-                  record=None) -> np.ndarray:
+                  record=None, finals=None) -> np.ndarray:
     """One episode per vehicle of the native vector env ``venv`` (vehicle i: terrain ``seeds[i]``,
     parameters ``W[i]`` (links, F), ``b[i]``; W None: the passive suspension); the mean comfort
     cost ``-mean_t r_t`` per vehicle (the episode's a_v^2 at the control instants).  ``record``:
-    a list that receives every step's features (the normalisation rollout)."""
+    a list that receives every step's features (the normalisation rollout); ``finals``: a list
+    that receives the episode-end ``info`` (the episode's metrics)."""
     inputs = np.asarray(inputs)
 
     raw, _ = reset_with_seeds(venv, [int(s) for s in seeds])
@@ -292,11 +294,13 @@ def rollout_costs(venv, W, b, mean, scale, alphas, ct_range, seeds, inputs, rate
         else:
             u = np.einsum("naf,nf->na", W, (f - mean) / scale)
             act = clipped_action(u, b, raw[:, rates], kappa, ct_range)
-        raw, r, term, trunc, _ = venv.step(act)
+        raw, r, term, trunc, info = venv.step(act)
         obs = raw[:, inputs]
         total += r
         steps += 1
         if np.any(term | trunc):
+            if finals is not None:
+                finals.append(info)
             break
     return -total / steps
 
@@ -357,14 +361,19 @@ def es_iteration(venv, pol: LinearPolicy, theta, adam: _Adam, it: int, rng: np.r
     return theta + step
 
 
-def validation_costs(vval, pol: LinearPolicy, theta, seeds) -> np.ndarray:
-    """The mean comfort cost of theta on the validation vehicles (one terrain each)."""
+def validation_costs(vval, pol: LinearPolicy, theta, seeds, episodes: list | None = None) -> np.ndarray:
+    """The mean comfort cost of theta on the validation vehicles (one terrain each); ``episodes``:
+    a list that receives each vehicle's metrics (:func:`agents.learning.ridelog.episode_metrics`)."""
     nl, F = pol.W.shape
     n = vval.num_envs
     W = np.broadcast_to(theta[:nl * F].reshape(nl, F), (n, nl, F))
     b = np.broadcast_to(theta[nl * F:], (n, nl))
-    return rollout_costs(vval, W, b, pol.mean, pol.scale, pol.alphas, pol.ct_range, seeds, pol.inputs,
-                         list(pol.rates), pol.rate_rms)
+    finals: list = []
+    j = rollout_costs(vval, W, b, pol.mean, pol.scale, pol.alphas, pol.ct_range, seeds, pol.inputs,
+                      list(pol.rates), pol.rate_rms, finals=finals)
+    if episodes is not None and finals:
+        episodes.extend(episode_metrics(finals[0], i) for i in range(n))
+    return j
 
 
 def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int | None = None,
@@ -408,7 +417,8 @@ def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int |
     atomic_write_json(out / "config.json", config)
     log_f = open(out / "eval_log.csv", "w", newline="")
     log = csv.writer(log_f)
-    log.writerow(["iteration", "env_steps", "wall_s", "valid_change_pct"])
+    log.writerow(["iteration", "env_steps", "wall_s", "valid_change_pct", *CSV_HEADERS])
+    tb = ride_logger(str(out / "tb"), "es", True)  # TensorBoard and progress.csv, the SB3 runs' tags
     best = (0.0, 0, theta.copy())
     t0 = time.time()
     progress(f"training ES from scratch (clipped linear policy, no base law) for {iters * per_iter} env steps into "
@@ -418,9 +428,13 @@ def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int |
         for it in range(1, iters + 1):
             theta = es_iteration(venv, pol, theta, adam, it, rng, s)
             if it % s["eval_every"] == 0 or it == iters:
-                ch = change_pct(validation_costs(vval, pol, theta, val_seeds))
+                eps: list = []
+                ch = change_pct(validation_costs(vval, pol, theta, val_seeds, eps))
                 wall = time.time() - t0
-                log.writerow([it, it * per_iter, round(wall, 1), round(ch, 4)])
+                tb.record("eval/valid_change_pct", ch)
+                means = log_validation(tb, eps, it * per_iter)
+                log.writerow([it, it * per_iter, round(wall, 1), round(ch, 4),
+                              *(f"{means.get(k, float('nan')):.6g}" for k in CSV_KEYS)])
                 log_f.flush()
                 if ch < best[0]:
                     best = (ch, it, theta.copy())
@@ -430,6 +444,7 @@ def train(axle: str, load: str, seed: int, out: Path, hp: dict, timesteps: int |
                          f"{ch:+.2f} % vs passive (best {best[0]:+.2f} % at {best[1]})")
     finally:
         log_f.close()
+        tb.close()
     wall = time.time() - t0
     atomic_write_json(out / "policy.json", pol.with_theta(theta, iteration=iters, env_steps=iters * per_iter,
                                                           seed=int(seed)).to_dict())

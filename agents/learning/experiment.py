@@ -41,7 +41,7 @@ from agents.evaluation.episodes import add_changes, eval_seeds, format_table, ma
 from agents.learning.convert import convert
 from agents.learning.policies import PolicyController
 from agents.learning.recipes import HYPERPARAMS_DIR, load_hyperparams, split_hyperparams
-from agents.learning.ridelog import CSV_KEYS, RideEval, ride_logger
+from agents.learning.ridelog import CSV_HEADERS, CSV_KEYS, RideEval, ride_logger
 from agents.learning.sb3 import build_model, make_sb3_vec_env, recipe_callbacks, restore_weights
 from agents.runs.errors import AgentError
 from agents.runs.files import (
@@ -139,7 +139,7 @@ class EvalLog(BaseCallback):
     then the validation ride metrics, agents.learning.ridelog.CSV_KEYS; an older file keeps its columns),
     then the ``hooks`` (callables of the EvalCallback; one returning False stops the training)."""
 
-    HEADER = ",".join(("timesteps", "mean_return", "std_return", "best_mean_return", "wall_s") + CSV_KEYS)
+    HEADER = ",".join(("timesteps", "mean_return", "std_return", "best_mean_return", "wall_s") + CSV_HEADERS)
 
     def __init__(self, path: Path, t0: float, hooks: list | None = None):
         super().__init__()

@@ -4,17 +4,15 @@
 validation episode's last step (:class:`torsioride_env.sb3.GymVectorToSB3` copies the environment's
 episode metrics there), the quantities the benchmark is about, and records their mean over the
 episodes with ``logger.record_mean`` before the callback's own ``dump``: TensorBoard and the CSV
-log (``tb/ALGO_N/progress.csv``, :func:`ride_logger`) then hold, at the evaluation's step,
+log (``tb/ALGO_N/progress.csv``, :func:`ride_logger`) then hold, at the evaluation's step, the
+metrics :data:`torsioride_env.metrics.TRAINING_METRICS` under the tags
+:func:`torsioride_env.metrics.tag` (``eval/A8``, ``eval/weighted.z``, ``eval/road_holding.dlc_rms``,
+``eval/roll.ltr_peak``, ``eval/travel.rms_rad``, ``eval/energy.damper_power_mean_W``, ...; names,
+units and definitions in :mod:`torsioride_env.metrics`).  The evolution-strategies trainer
+(:mod:`agents.learning.es`) logs the same tags and columns through :func:`log_validation`.
 
-    eval/A8                 A(8), m/s^2 (ISO 2631-1 daily exposure, the benchmark's score)
-    eval/a_v                vector sum of the weighted rms, m/s^2
-    eval/rms_w_<axis>       weighted rms per seat axis: x, y, z in m/s^2, roll, pitch in rad/s^2
-    eval/damper_power       mean power dissipated by the dampers over the episode, W
-    eval/travel_rms         rms bar rotation (damper travel), rad
-    eval/travel[_<k>]       the environment's ``travel`` info, when it gives one
-
-The means are also kept in :attr:`RideEval.ride_metrics` for the callbacks that run after the
-evaluation (``eval_log.csv``, the Optuna reports of :mod:`agents.learning.tuning`).
+The means are also kept in :attr:`RideEval.ride_metrics` (by metric name) for the callbacks that
+run after the evaluation (``eval_log.csv``, the Optuna reports of :mod:`agents.learning.tuning`).
 """
 
 from __future__ import annotations
@@ -24,10 +22,12 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import EvalCallback
 
-from torsioride_env.model import SEAT_OUTPUTS
+from torsioride_env import metrics
 
-#: the columns eval_log.csv gets after its original five (the eval/<name> keys, without travel[_k])
-CSV_KEYS = ("A8", "a_v", *(f"rms_w_{a}" for a in SEAT_OUTPUTS), "damper_power", "travel_rms")
+#: the metrics eval_log.csv gets after its own columns (headers :func:`torsioride_env.metrics.csv_column`)
+CSV_KEYS = metrics.TRAINING_METRICS
+#: their eval_log.csv headers
+CSV_HEADERS = tuple(metrics.csv_column(k) for k in CSV_KEYS)
 
 
 def _num(v) -> float | None:
@@ -38,22 +38,25 @@ def _num(v) -> float | None:
         return None
 
 
-def episode_metrics(info: dict) -> dict[str, float]:
-    """The ride metrics in one episode-end ``info`` (names without the ``eval/`` prefix)."""
+def episode_metrics(info: dict, i: int | None = None) -> dict[str, float]:
+    """The training metrics (:data:`CSV_KEYS`, by name) in one episode-end ``info`` (row ``i`` of a
+    vector env's info)."""
     out: dict[str, float] = {}
-    for src, dst in (("A8", "A8"), ("a_v", "a_v"), ("mean_damper_power", "damper_power"), ("travel_rms", "travel_rms")):
-        if src in info and _num(info[src]) is not None:
-            out[dst] = _num(info[src])
-    for a, v in (info.get("rms_weighted") or {}).items():
+    for k, v in metrics.flatten(metrics.from_info(info, i), CSV_KEYS).items():
         if _num(v) is not None:
-            out[f"rms_w_{a}"] = _num(v)
-    travel = info.get("travel")
-    if isinstance(travel, dict):
-        out.update({f"travel_{k}": _num(v) for k, v in travel.items() if _num(v) is not None})
-    elif travel is not None:
-        arr = np.atleast_1d(np.asarray(travel, dtype=float)).ravel()
-        out.update({"travel": float(arr[0])} if arr.size == 1 else {f"travel_{i}": float(x) for i, x in enumerate(arr)})
+            out[k] = _num(v)
     return out
+
+
+def log_validation(logger, episodes: list[dict[str, float]], step: int) -> dict[str, float]:
+    """Record the mean over ``episodes`` (:func:`episode_metrics` each) of every metric under its
+    tag and dump at ``step``; returns the means by name."""
+    keys = [k for k in CSV_KEYS if any(k in e for e in episodes)]
+    means = {k: float(np.mean([e[k] for e in episodes if k in e])) for k in keys}
+    for k, v in means.items():
+        logger.record(metrics.tag(k), v)
+    logger.dump(step)
+    return means
 
 
 class RideEval(EvalCallback):
@@ -77,7 +80,7 @@ class RideEval(EvalCallback):
         m = episode_metrics(locals_.get("info") or {})
         self._episodes.append(m)
         for k, v in m.items():
-            self.logger.record_mean(f"eval/{k}", v)
+            self.logger.record_mean(metrics.tag(k), v)
         keys = {k for e in self._episodes for k in e}
         self.ride_metrics = {k: float(np.mean([e[k] for e in self._episodes if k in e])) for k in sorted(keys)}
 
