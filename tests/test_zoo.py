@@ -152,3 +152,30 @@ def test_old_and_misplaced_keys_refused_in_files(tmp_path):
     new = split_hyperparams(load_hyperparams("sac", HYPERPARAMS_DIR / "oracle" / "sac_clipped_start.yml"), "sac")[1]
     assert (run["action_param"], run["residual_span"], run["callback"]) == \
         (new["action_param"], new["residual_span"], new["callback"])
+
+
+@pytest.mark.ecosystem
+def test_rl_zoo3_enjoy_and_record_video_run_a_model_of_a_shipped_recipe(tmp_path):
+    """rl-zoo3's other verbs on a model trained from agents/hyperparams/sac.yml: ``python -m
+    rl_zoo3.enjoy ... --gym-packages torsioride_env -n 10 --no-render`` exits 0, and
+    ``python -m torsioride_env.zoo record_video`` (record_video has no --gym-packages) writes an MP4."""
+    pytest.importorskip("rl_zoo3")
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    common = ["--algo", "sac", "--env", "TorsioRide-v0", "-f", "logs"]
+
+    def run(*argv):
+        p = subprocess.run([sys.executable, "-m", *argv], cwd=tmp_path, env=env, capture_output=True, text=True,
+                           timeout=900)
+        assert p.returncode == 0, (argv[0], p.stdout[-2000:], p.stderr[-3000:])
+        return p
+
+    run("rl_zoo3.train", *common, "--gym-packages", "torsioride_env", "-conf", str(HYPERPARAMS_DIR / "sac.yml"),
+        "-n", "300")
+    p = run("rl_zoo3.enjoy", *common, "--gym-packages", "torsioride_env", "-n", "10", "--no-render")
+    assert "TorsioRide-v0.zip" in p.stdout
+    pytest.importorskip("moviepy")
+    run("torsioride_env.zoo", "record_video", *common, "-n", "20", "-o", "videos")
+    (video,) = (tmp_path / "videos").glob("*.mp4")
+    assert video.stat().st_size > 1000
+    assert subprocess.run([sys.executable, "-m", "torsioride_env.zoo", "nonsense"], env=env, cwd=tmp_path,
+                          capture_output=True).returncode == 2
