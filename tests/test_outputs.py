@@ -137,12 +137,18 @@ def test_print_figure_rules():
     assert fig.get_figwidth() == pytest.approx(7.0)
     assert min(_text_sizes(fig)) >= plots.MIN_FONT_PT
     axes = fig.axes
-    assert len(axes) == 2 * 5
+    assert len(axes) == 2 * 2 * 5  # each row of PSD panels with a row of ratios to passive below
     assert max(len(ax.get_lines()) for ax in axes) <= 4
     for ax in axes:  # passive, the reference, in every panel
         assert ax.get_lines()[0].get_label() == "passive"
     drawn = {ln.get_label() for ax in axes for ln in ax.get_lines()}
     assert drawn == set(names)
+    ratios = [ax for ax in axes if ax.get_ylabel() == "ratio to passive"]
+    assert len(ratios) == 2
+    for ax in axes[5:10]:  # the ratio row: passive's is 1, another's the quotient of the PSDs
+        np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), 1.0)
+        y = ax.get_lines()[1].get_ydata()
+        assert y.min() > 0.25 / 1.01 and y.max() < 4.0 * 1.01 and np.ptp(y) > 0.5
     fc, rms = plots.third_octave(*spectra["a"])
     fig = plots.octave_figure({n: (fc, rms) for n in names}, "test")
     assert fig.get_figwidth() == pytest.approx(7.0) and min(_text_sizes(fig)) >= plots.MIN_FONT_PT

@@ -150,7 +150,9 @@ def _grid(spectra: dict, ref: str | None, title: str, ylabel: str, units, plot_o
 
 def psd_figure(spectra: dict, title: str, ref: str | None = "passive", weighted: bool = False,
                f_range=(0.3, 50.0)):
-    """PSD panels: ``spectra`` {controller: (f (F,), P (F, 5))}, log-log."""
+    """PSD panels: ``spectra`` {controller: (f (F,), P (F, 5))}, log-log; below each row of
+    panels, with a reference, the ratio of every PSD to the reference's (log scale, 0.25-4: a
+    20 % difference that six decades of PSD hide is visible there)."""
     def one(ax, sp, k, name, st):
         f, P = sp
         m = (f >= f_range[0]) & (f <= f_range[1])
@@ -159,16 +161,77 @@ def psd_figure(spectra: dict, title: str, ref: str | None = "passive", weighted:
         top = max(ax.get_ylim()[1], float(P[m, k].max()) * 2)
         ax.set_ylim(top * 1e-6, top)  # six decades: the part that matters for the rms
 
-    return _grid(spectra, ref, title, "weighted PSD" if weighted else "PSD", UNITS, one)
+    label = "weighted PSD" if weighted else "PSD"
+    if ref not in spectra or len(spectra) < 2:
+        return _grid(spectra, ref, title, label, UNITS, one)
+    rows = groups(list(spectra), ref)
+    fr, Pr = spectra[ref]
+    with _style():
+        fig, axs = new_figure(2 * len(rows), len(AXES), 1.2, right_in=1.05, wspace=0.5, hspace=0.35)
+        for r, names in enumerate(rows):
+            for k, a in enumerate(AXES):
+                ax, rx = axs[2 * r, k], axs[2 * r + 1, k]
+                for name, st in zip(names, _STYLES):
+                    one(ax, spectra[name], k, name, st)
+                    f, P = spectra[name]
+                    m = (f >= f_range[0]) & (f <= f_range[1])
+                    ratio = P[m, k] / np.maximum(np.interp(f[m], fr, Pr[:, k]), 1e-300)
+                    rx.semilogx(f[m], ratio, label=name, **st)
+                rx.set_yscale("log")
+                rx.set_ylim(0.25, 4.0)
+                rx.set_yticks([0.25, 0.5, 1, 2, 4], ["0.25", "0.5", "1", "2", "4"])
+                rx.minorticks_off()
+                rx.set_xlim(*f_range)
+                for x in (ax, rx):
+                    x.grid(True, which="major", alpha=0.3)
+                _sparse_log_ticks(ax)
+                ax.tick_params(labelbottom=False)
+                if r == 0:
+                    ax.set_title(f"seat {a}\n{UNITS[k]}")
+                if r == len(rows) - 1:
+                    rx.set_xlabel("frequency (Hz)")
+                if k == 0:
+                    ax.set_ylabel(label)
+                    rx.set_ylabel(f"ratio to {ref}")
+            axs[2 * r, len(AXES) - 1].legend(loc="center left", bbox_to_anchor=(1.03, 0.5), frameon=False,
+                                             handlelength=2.0, borderaxespad=0.0)
+        fig.suptitle(title, y=1 - 0.08 / fig.get_figheight(), va="top")
+    return fig
+
+
+#: ISO 2631-1:1997 Annex C, likely comfort reactions to the overall vibration total value (m/s^2;
+#: the ranges overlap in the standard)
+ISO_COMFORT = (("not uncomfortable", 0.0, 0.315), ("a little uncomfortable", 0.315, 0.63),
+               ("fairly uncomfortable", 0.5, 1.0), ("uncomfortable", 0.8, 1.6),
+               ("very uncomfortable", 1.25, 2.5), ("extremely uncomfortable", 2.0, np.inf))
+
+
+def _comfort_bands(ax, label: bool) -> None:
+    """ISO 2631-1 Annex C comfort ranges as shaded horizontal bands (translational axes, m/s^2)."""
+    lo_ax, hi_ax = ax.get_ylim()
+    hi_ax = max(hi_ax, 0.8)  # at least the first two thresholds (0.315, 0.63 m/s^2) in view
+    for i, (name, lo, hi) in enumerate(ISO_COMFORT[1:], start=1):
+        ax.axhspan(lo, min(hi, 1e3), color=OKABE_ITO[6], alpha=0.06 * i, lw=0, zorder=0)
+        if label and lo_ax < lo < hi_ax:
+            ax.text(0.03, lo, name, transform=ax.get_yaxis_transform(), fontsize=MIN_FONT_PT, va="bottom",
+                    color=OKABE_ITO[6])
+    ax.set_ylim(lo_ax, hi_ax)
 
 
 def octave_figure(bands: dict, title: str, ref: str | None = "passive", weighted: bool = True):
-    """One-third-octave band rms panels: ``bands`` {controller: (centres (B,), rms (B, 5))}."""
+    """One-third-octave band rms panels: ``bands`` {controller: (centres (B,), rms (B, 5))}; on
+    the translational axes (x, y, z) the ISO 2631-1 Annex C comfort ranges of the overall value
+    (:data:`ISO_COMFORT`, shaded; a band's rms is a lower bound of the overall value)."""
+    names = list(bands)
+
     def one(ax, b, k, name, st):
         fc, rms = b
         ax.step(fc, rms[:, k], where="mid", label=name, **st)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        last = [n for g in groups(names, ref) for n in g if g.index(n) == len(g) - 1]
+        if k < 3 and name in last:  # after the panel's last line: its y range is set
+            _comfort_bands(ax, label=False)
 
     return _grid(bands, ref, title, "weighted band rms" if weighted else "band rms", RMS_UNITS, one)
 
@@ -210,7 +273,8 @@ def seat_figures(signals: dict, path, title: str, ref: str | None = "passive") -
            path.with_name(f"{path.stem}_third_octave{path.suffix}")]
     figs = [psd_figure(unw, f"Seat acceleration PSD (band-limited 0.4-100 Hz), {title}", ref, False, (0.3, top)),
             psd_figure(wtd, f"ISO 2631-1 weighted seat acceleration PSD, {title}", ref, True, (0.3, top)),
-            octave_figure(bands, f"Weighted one-third-octave band rms, {title}", ref)]
+            octave_figure(bands, f"Weighted one-third-octave band rms, {title}\nshaded (x, y, z): ISO 2631-1 Annex C "
+                                 "comfort ranges from 0.315 (a little uncomfortable), 0.5, 0.8, 1.25, 2 m/s²", ref)]
     for fig, p in zip(figs, out):
         save(fig, p)
     return out

@@ -20,7 +20,8 @@ over the runs of each run's rms over the terrains, and every interval is a two-l
 covers the spread over training seeds as well as over terrains.
 
 The figure: one panel per file (three per row), a bar per controller (change against passive, %) with its paired
-95 % interval as error bar; bars whose interval excludes 0 are filled, ties hatched.
+95 % interval as error bar, and below it a panel of the changes against ``--versus`` (default ``lqg``) on
+its own scale; bars whose interval excludes 0 are filled (Okabe-Ito colours), ties hatched; 300 dpi.
 """
 
 from __future__ import annotations
@@ -196,41 +197,60 @@ def markdown(docs: list[dict], versus: str | None = None) -> str:
     return "\n\n".join(parts) + "\n\n" + note + "\n"
 
 
-def figure(docs: list[dict], path) -> None:
-    """Bars of the change against passive with paired 95 % intervals, one panel per file."""
+#: bar colours of the figure (Okabe-Ito: bluish green, vermillion, grey; ties also hatched)
+VERDICT_COLOURS = {"beats": "#009E73", "worse": "#D55E00", "tie": "#BBBBBB"}
+
+
+def _bars(ax, rs, key: str, ylabel: str) -> None:
+    """Bars of ``r[key]`` ({mean, ci, verdict}) with their paired 95 % intervals."""
+    x = np.arange(len(rs))
+    m = np.array([r[key]["mean"] for r in rs])
+    ci = [r[key]["ci"] or [r[key]["mean"]] * 2 for r in rs]
+    err = np.array([[mi - c[0] for mi, c in zip(m, ci)], [c[1] - mi for mi, c in zip(m, ci)]]).reshape(2, len(rs))
+    verd = [r[key].get("verdict") or r.get("verdict") or "tie" for r in rs]
+    bars = ax.bar(x, m, yerr=err, capsize=3, color=[VERDICT_COLOURS.get(v, "#BBBBBB") for v in verd],
+                  edgecolor="k", lw=0.6)
+    for b, v in zip(bars, verd):
+        if v == "tie":
+            b.set_hatch("//")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xticks(x, [r["name"] for r in rs], rotation=60, ha="right", fontsize=8)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, axis="y", alpha=0.3)
+
+
+def figure(docs: list[dict], path, versus: str | None = "lqg") -> None:
+    """Bars of the change against passive with paired 95 % intervals, one panel per file, and
+    below each a panel of the changes against ``versus`` (its own scale: the differences that
+    matter between the better controllers).  The format is the extension (PNG at 300 dpi)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     ncol = min(3, len(docs))
-    nrow = -(-len(docs) // ncol)
-    fig, axs = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.8 * nrow), squeeze=False)
-    for ax in axs.flat[len(docs):]:
+    nset = -(-len(docs) // ncol)
+    per = 2 if versus else 1
+    fig, axs = plt.subplots(nset * per, ncol, figsize=(4.2 * ncol, 3.8 * nset * per), squeeze=False)
+    for ax in axs.flat:
         ax.set_visible(False)
-    for ax, d in zip(axs.flat, docs):
-        rs = [r for r in rows(d) + d.get("agent_rows", []) if r["name"] != "passive"]
-        x = np.arange(len(rs))
-        m = np.array([r["change"]["mean"] for r in rs])
-        ci = [r["change"]["ci"] or [r["change"]["mean"]] * 2 for r in rs]
-        err = np.array([[mi - c[0] for mi, c in zip(m, ci)], [c[1] - mi for mi, c in zip(m, ci)]])
-        colors = ["tab:green" if r["verdict"] == "beats" else "tab:red" if r["verdict"] == "worse" else "0.7"
-                  for r in rs]
-        bars = ax.bar(x, m, yerr=err, capsize=3, color=colors, edgecolor="k", lw=0.6)
-        for b, r in zip(bars, rs):
-            if r["verdict"] == "tie":
-                b.set_hatch("//")
-        ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_xticks(x, [r["name"] for r in rs], rotation=60, ha="right", fontsize=8)
-        ax.set_ylabel("A(8) change vs passive, %")
+    for k, d in enumerate(docs):
+        top = axs[(k // ncol) * per, k % ncol]
+        top.set_visible(True)
+        all_rows = rows(d, versus) + d.get("agent_rows", [])
+        _bars(top, [r for r in all_rows if r["name"] != "passive"], "change", "A(8) change vs passive, %")
         c = d.get("config", {})
-        ax.set_title(f"axle {c.get('axle', '?')}, {c.get('load', '?')}, track {c.get('obs') or c.get('obs_mode') or '?'}, "
-                     f"{len(c.get('terrain_seeds') or c.get('seeds') or [])} terrains", fontsize=8)
-        ax.grid(True, axis="y", alpha=0.3)
-    fig.suptitle("TorsioRide benchmark: change of A(8) against passive, paired 95 % CI "
-                 "(green: beats, red: worse, hatched: tie)", fontsize=8)
+        top.set_title(f"axle {c.get('axle', '?')}, {c.get('load', '?')}, track {c.get('obs') or c.get('obs_mode') or '?'}, "
+                      f"{len(c.get('terrain_seeds') or c.get('seeds') or [])} terrains", fontsize=8)
+        vs = [r for r in all_rows if "versus" in r]
+        if versus and vs:
+            low = axs[(k // ncol) * per + 1, k % ncol]
+            low.set_visible(True)
+            _bars(low, vs, "versus", f"A(8) change vs {versus}, %")
+    fig.suptitle("TorsioRide benchmark: change of A(8), paired 95 % CI (green: beats, vermillion: worse, "
+                 f"hatched: tie){'; lower panels against ' + versus if versus else ''}", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=300)
     plt.close(fig)
 
 
@@ -255,7 +275,11 @@ def main(argv=None) -> int:
             print(f"wrote {args.out}", file=sys.stderr)
         if args.figure:
             Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
-            figure(docs, args.figure)
+            versus = args.versus or "lqg"
+            if versus != args.versus:  # the figure's lower panels: the agents' changes against lqg as well
+                docs = [{k: v for k, v in d.items() if k != "agent_rows"} for d in docs]
+                attach_agents(docs, [_load_agg(f) for f in args.agents], versus)
+            figure(docs, args.figure, versus)
             print(f"wrote {args.figure}", file=sys.stderr)
     except ValueError as e:
         print(f"{p.prog}: error: {e}", file=sys.stderr)
