@@ -120,6 +120,22 @@ class TorsioRideEnv(RideFace, gym.Env):
     the five axes at this instant, whose mean squares over the episode are ``rms_weighted`` and
     ``rms_unweighted`` squared), ``lift_off`` (a tire left the ground) and ``episode_time`` (s).
 
+    At the episode's end (the step that returns ``truncated=True``; any time:
+    ``episode_objectives()``) ``info`` also holds the objectives besides comfort
+    (:mod:`torsioride_env.metrics`, ``envs/objectives.py``): ``road_holding`` (``dlc_rms``,
+    ``dlc_peak``: the dynamic load coefficient F/F0 - 1 of the worst wheel, transmitted force;
+    ``lift_off_share``: share of the instants the worst wheel is off the ground), ``roll``
+    (``angle_rms_rad``, ``angle_peak_rad``: sprung-mass roll angle; ``ltr_rms``, ``ltr_peak``:
+    lateral load transfer ratio of the worst axle) and ``energy`` (``damper_power_mean_W``,
+    ``damper_energy_J``: the controlled dampers' dissipation).
+
+    ## Constrained task
+    ``cost="tire_load" | "travel" | "roll"`` with ``cost_limit=L`` adds ``info["cost"]`` at every
+    step, ``max(s - L, 0)`` (Safety-Gymnasium's convention: the amount by which the limit is
+    exceeded) of the instant's |DLC| of the worst wheel (``tire_load``, 1), |bar rotation| of the
+    worst link (``travel``, rad) or |LTR| of the worst axle (``roll``, 1), and
+    ``info["episode_cost"]``, its sum over the episode so far.  The reward is unchanged.
+
     ## Starting State
     Static equilibrium on the terrain (``simulate.quasi_static_state``: the static deflection under
     the tire elevations, filter states zero) at the start of a fresh terrain record drawn from
@@ -165,6 +181,8 @@ class TorsioRideEnv(RideFace, gym.Env):
     | ``params_spread`` | float | 0.15 | relative half-width of that perturbation |
     | ``render_mode`` | str | None | ``"rgb_array"``: ``render()`` returns (360, 640, 3) uint8 frames (envs/render.py) |
     | ``kernel`` | bool | None | True: compiled kernel, False: numpy path; None: ``TORSIORIDE_KERNEL`` (0/1), else the kernel if built |
+    | ``cost`` | str | None | constrained task: ``"tire_load"``, ``"travel"`` or ``"roll"`` (above); None: no cost |
+    | ``cost_limit`` | float | None | the cost's limit (>= 0; 1 for tire_load and roll, rad for travel) |
 
     ## Version History
     * v0: initial version.
