@@ -67,7 +67,10 @@ def _scales(core) -> dict:
                 rms_weighted=acc, rms_unweighted=acc, a_v=acc, A8=acc, travel_rms=C.SCALE_BAR_ROT,
                 mean_damper_power=power, damper_power=power, bar_rot=C.SCALE_BAR_ROT, seat_acc=acc,
                 travel=C.SCALE_BAR_ROT, stop_hits_link=0.0,  # (stop hits: counts, equal)
-                seat_weighted=acc, seat_unweighted=acc)
+                seat_weighted=acc, seat_unweighted=acc,
+                # the episode-end objectives (envs/objectives.py): load coefficients and load transfer
+                # ratios are fractions of the static load (scale 1), roll angles rad like bar rotations
+                road_holding=1.0, roll=C.SCALE_BAR_ROT, energy=power)
 
 
 def _close(a, b, scale, rtol=RTOL, what=""):
