@@ -256,7 +256,7 @@ def format_table(results: dict) -> str:
     """Plain-text table of the summaries (one row per controller)."""
     w = max([15] + [len(n) + 1 for n in results])  # (names may carry their track)
     head = (f"{'controller':<{w}}" + "".join(f"{'aw_' + a:>9}" for a in AXES) + f"{'a_v':>8}{'A(8)':>8}{'dA8 %':>8}"
-            + f"{'P_rms W':>10}{'trav rad':>10}")
+            + f"{'P rms W':>10}{'trav rms':>10}")
     lines = [head, "-" * len(head)]
     for name, r in results.items():
         ch = r.get("A8_change_pct")
@@ -267,7 +267,7 @@ def format_table(results: dict) -> str:
                      + (f"{p:10.1f}" if p is not None else f"{'n/a':>10}")
                      + (f"{t:10.4f}" if t is not None else f"{'n/a':>10}"))
     lines.append("weighted rms: m/s^2 (x, y, z; Wd, Wd, Wk), rad/s^2 (roll, pitch; We); a_v, A(8) in m/s^2; "
-                 "dA8 against passive")
+                 "dA8 against passive; P rms: energy.damper_power_rms_W, trav rms: travel.rms_rad (rad)")
     return "\n".join(lines)
 
 
