@@ -115,3 +115,19 @@ def test_agent_rows_over_seeds_and_terrains(tmp_path):
     with pytest.raises(ValueError, match="terrains"):
         R.attach_agents([R.load(f)], [R._load_agg(_synthetic_agg(tmp_path, per, bad))])
     assert R.main([str(f), "--agents", str(tmp_path / "missing.json")]) == 2
+
+
+def test_second_table_of_road_holding_roll_travel_energy(tmp_path):
+    f, _ = _synthetic_json(tmp_path)
+    d = R.load(f)
+    assert R.objectives_markdown([d]) == ""  # files without the objectives: the tables as before
+    obj = {"road_holding": {"dlc_rms": 0.15, "dlc_peak": 0.6, "lift_off_share": 0.0},
+           "roll": {"angle_rms_rad": 0.007, "angle_peak_rad": 0.02, "ltr_rms": 0.09, "ltr_peak": 0.39},
+           "energy": {"damper_power_mean_W": 980.0, "damper_energy_J": 29400.0}}
+    d["controllers"]["good"].update(obj)
+    d["controllers"]["good"]["travel"] = {"rms_rad": 0.018, "peak_rad": 0.08, "stop_hits": 0}
+    md = R.markdown([d])
+    assert "road holding, roll, travel, energy" in md
+    line = next(ln for ln in md.splitlines() if ln.startswith("| `good` | 0.15 |"))
+    assert "| 0.39 |" in line and "| 0.018 |" in line and "| 29400 |" in line
+    assert "| `bad` | 0.15" not in md  # only the controllers that carry the objectives

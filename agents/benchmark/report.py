@@ -10,7 +10,8 @@ was evaluated).  The verdict is "beats" only where the paired interval excludes 
 "worse" where it lies above 0, otherwise "tie": no ranking is claimed inside the noise.
 ``--versus NAME`` adds the paired change against that controller (from the files' per-terrain
 A(8), :func:`agents.evaluation.stats.paired_change` with ``agg="rms"``, seeded).  The track of a row is the
-observation its controller ran on: ``sensors`` or ``state`` (oracle).
+observation its controller ran on: ``sensors`` or ``state`` (oracle).  Files whose controllers
+carry the objectives (road holding, roll, travel, energy) get a second table of them.
 
 ``--agents FILE`` (repeatable): ``evaluate.py --runs ... --aggregate --json`` files (several
 training seeds per group); each group becomes a row of the table whose set-up and terrains it
@@ -35,6 +36,7 @@ import numpy as np
 
 from agents.benchmark.suites import STATS_SEED
 from agents.evaluation import stats
+from torsioride_env import metrics
 
 
 def load(path) -> dict:
@@ -194,7 +196,38 @@ def markdown(docs: list[dict], versus: str | None = None) -> str:
             "(paired for changes); \"beats\" only where the paired interval excludes 0, else \"tie\". "
             "Gap closed: share of the passive -> bound gap (n/a: bound not evaluated). Rows \"NAME (R seeds)\": "
             "R training seeds, A(8) the mean over seeds, intervals over seeds and terrains (two-level bootstrap).")
-    return "\n\n".join(parts) + "\n\n" + note + "\n"
+    second = objectives_markdown(docs)
+    return "\n\n".join(parts) + "\n\n" + note + "\n" + ("\n" + second if second else "")
+
+
+#: the second table's metrics (torsioride_env.metrics names)
+OBJECTIVE_COLUMNS = ("road_holding.dlc_rms", "road_holding.dlc_peak", "road_holding.lift_off_share",
+                     "roll.angle_rms_rad", "roll.ltr_rms", "roll.ltr_peak", "travel.rms_rad", "travel.peak_rad",
+                     "energy.damper_power_mean_W", "energy.damper_energy_J")
+
+
+def objectives_markdown(docs: list[dict]) -> str:
+    """The second table of every file whose controllers carry the objectives: road holding, roll,
+    travel and energy per controller (:mod:`torsioride_env.metrics`); "" when no file does."""
+    cols = [metrics.BY_NAME[m] for m in OBJECTIVE_COLUMNS]
+    parts = []
+    for d in docs:
+        ctrl = {n: r for n, r in d["controllers"].items() if metrics.lookup(r, "road_holding.dlc_rms") is not None}
+        if not ctrl:
+            continue
+        lines = [f"**{title(d)}: road holding, roll, travel, energy**", "",
+                 "| controller | " + " | ".join(f"`{m.name}` {m.unit}" for m in cols) + " |",
+                 "|---|" + "---|" * len(cols)]
+        for n, r in ctrl.items():
+            vals = [metrics.lookup(r, m.name) for m in cols]
+            lines.append(f"| `{n}` | " + " | ".join("n/a" if v is None else (f"{v:.0f}" if m.unit in ("W", "J")
+                                                                             else f"{v:.4g}")
+                                                     for v, m in zip(vals, cols)) + " |")
+        parts.append("\n".join(lines))
+    if not parts:
+        return ""
+    return "\n\n".join(parts) + ("\n\nPer controller over the terrains: rms values the rms, peaks the largest, shares and "
+                                  "energies the mean (definitions: torsioride_env/metrics.py).\n")
 
 
 #: bar colours of the figure (Okabe-Ito: bluish green, vermillion, grey; ties also hatched)
