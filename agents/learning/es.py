@@ -54,7 +54,10 @@ steps (the passive pre-roll is not counted).
 
 Run folder: ``config.json`` (``algo: es``, the environment, the settings, the seed),
 ``policy.json`` / ``best_policy.json`` (:meth:`LinearPolicy.to_dict`), ``eval_log.csv`` (iteration,
-env steps, wall s, validation A(8) change against passive %).
+env steps, wall s, validation A(8) change against passive %, then the validation metrics with
+the SB3 runs' columns, :data:`agents.learning.ridelog.CSV_HEADERS`) and ``tb/es_N/`` (TensorBoard
+events and ``progress.csv`` with the SB3 runs' ``eval/<name>`` tags, :mod:`torsioride_env.metrics`,
+plus ``eval/valid_change_pct``).
 """
 
 from __future__ import annotations
