@@ -94,10 +94,13 @@ class ObjectiveLog:
         ``st`` the batch state (the step's terrain samples)."""
         m, R = self.m, self.rows
         self.buf[m] = out[:R, self.c0:self.c0 + len(OBJECTIVE_OUTPUTS)]
+        k = st.k
         if R == 1:
-            self.wbuf[m, 0] = st.U[(int(st.k[0]) - 1) % self.K, int(st.wrow[0]), self.w_cols]
+            self.wbuf[m, 0] = st.U[(int(k[0]) - 1) % self.K, int(st.wrow[0]), self.w_cols]
+        elif st.wid and (k[:R] == k[0]).all():  # the usual batch: one contiguous block of the terrain inputs
+            self.wbuf[m] = st.U[(int(k[0]) - 1) % self.K, :R, self.w_cols]
         else:
-            self.wbuf[m] = st.U[(st.k[:R] - 1) % self.K, st.wrow[:R], self.w_cols]
+            self.wbuf[m] = st.U[(k[:R] - 1) % self.K, st.wrow[:R], self.w_cols]
         self.m = m + 1
         if self.m == BLOCK:
             self.flush()
