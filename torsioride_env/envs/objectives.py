@@ -68,6 +68,7 @@ class ObjectiveLog:
         assert [oi[k] for k in OBJECTIVE_OUTPUTS] == list(range(self.c0, self.c0 + len(OBJECTIVE_OUTPUTS)))
         self.i_rot = list(core.i_rotc)
         self.F0 = np.asarray(core.F0, dtype=float)
+        self.inv_F0 = 1.0 / self.F0
         self.dt = core.cfg.control_period
         self.cost, self.cost_limit = check_cost(cost, cost_limit)
         self.buf = np.zeros((BLOCK, rows, len(OBJECTIVE_OUTPUTS)))
@@ -75,10 +76,11 @@ class ObjectiveLog:
         # the tire force at the instant takes w_n: + tire_force_w (w_n - w_(n-1)) / 2, from the
         # step's last two terrain samples (kept per instant)
         ns = core.n_sub
-        self.w_cols = slice(8 * (ns - 1), 8 * (ns + 1))
-        self.wbuf = np.zeros((BLOCK, rows, 16))
-        tfw = np.asarray(core.d.tire_force_w)
-        self.w_corr = 0.5 * np.vstack([-tfw.T, tfw.T])  # (16, 4)
+        self.w_last, self.w_prev = slice(8 * ns, 8 * (ns + 1)), slice(8 * (ns - 1), 8 * ns)
+        self.wbuf = np.zeros((BLOCK, rows, 8))  # w_n - w_(n-1) of each instant
+        tfw = np.asarray(core.d.tire_force_w)  # [diag(k_Tz), diag(c_Tz)]: elevation and rate of each tire
+        self.k_half, self.c_half = 0.5 * np.diag(tfw[:, :4]), 0.5 * np.diag(tfw[:, 4:])
+        assert np.array_equal(tfw, np.hstack([np.diag(2 * self.k_half), np.diag(2 * self.c_half)]))
         self.K = core.n_control
         self.m = 0
         self.rows = rows
@@ -96,11 +98,13 @@ class ObjectiveLog:
         self.buf[m] = out[:R, self.c0:self.c0 + len(OBJECTIVE_OUTPUTS)]
         k = st.k
         if R == 1:
-            self.wbuf[m, 0] = st.U[(int(k[0]) - 1) % self.K, int(st.wrow[0]), self.w_cols]
+            u = st.U[(int(k[0]) - 1) % self.K, int(st.wrow[0])]
+            np.subtract(u[self.w_last], u[self.w_prev], out=self.wbuf[m, 0])
         elif st.wid and (k[:R] == k[0]).all():  # the usual batch: one contiguous block of the terrain inputs
-            self.wbuf[m] = st.U[(int(k[0]) - 1) % self.K, :R, self.w_cols]
+            u = st.U[(int(k[0]) - 1) % self.K, :R]
+            np.subtract(u[:, self.w_last], u[:, self.w_prev], out=self.wbuf[m])
         else:
-            self.wbuf[m] = st.U[(k[:R] - 1) % self.K, st.wrow[:R], self.w_cols]
+            self.wbuf[m] = self._dw(st, k[:R], st.wrow[:R])
         self.m = m + 1
         if self.m == BLOCK:
             self.flush()
@@ -109,12 +113,24 @@ class ObjectiveLog:
         """One instant of ``rows`` only (``out`` over all rows, ``st`` the state they stepped in)."""
         self.flush()
         rows = np.asarray(rows, dtype=int)
-        w = st.U[(st.k[rows] - 1) % self.K, st.wrow[rows], self.w_cols]
+        w = self._dw(st, st.k[rows], st.wrow[rows])
         self._reduce(out[rows, self.c0:self.c0 + len(OBJECTIVE_OUTPUTS)][None], w[None], rows)
 
-    def _tire(self, out5: np.ndarray, w16: np.ndarray) -> np.ndarray:
-        """Load coefficients (..., 4) at the instant from the output columns and the last two terrain samples."""
-        return transmitted(out5[..., :4] + w16 @ self.w_corr, self.F0)
+    def _dw(self, st, k, wrow) -> np.ndarray:
+        """w_n - w_(n-1) (rows, 8) of the control steps just taken (step k - 1 of each row's block)."""
+        u = st.U[(k - 1) % self.K, wrow]
+        return u[:, self.w_last] - u[:, self.w_prev]
+
+    def _f_dyn(self, out4: np.ndarray, dw: np.ndarray) -> np.ndarray:
+        """Dynamic tire forces (..., 4) at the instant: the output columns plus tire_force_w (w_n - w_(n-1)) / 2."""
+        f = dw[..., :4] * self.k_half
+        f += dw[..., 4:] * self.c_half
+        f += out4
+        return f
+
+    def _tire(self, out5: np.ndarray, dw: np.ndarray) -> np.ndarray:
+        """Load coefficients (..., 4) at the instant from the output columns and the terrain increment."""
+        return transmitted(self._f_dyn(out5[..., :4], dw), self.F0)
 
     def step_cost(self, out: np.ndarray, st, rows=None) -> np.ndarray:
         """This instant's cost of every row (``rows``: only those accumulate), 0 without a cost."""
@@ -125,8 +141,7 @@ class ObjectiveLog:
         if self.cost == "travel":
             s = np.abs(o[:, self.i_rot]).max(axis=1)
         else:
-            w = st.U[(st.k[:R] - 1) % self.K, st.wrow[:R], self.w_cols]
-            dlc = self._tire(o[:, self.c0:self.c0 + 4], w)
+            dlc = self._tire(o[:, self.c0:self.c0 + 4], self._dw(st, st.k[:R], st.wrow[:R]))
             s = np.abs(dlc if self.cost == "tire_load" else load_transfer(dlc, self.F0)).max(axis=1)
         c = np.maximum(s - self.cost_limit, 0.0)
         if rows is None:
@@ -143,13 +158,30 @@ class ObjectiveLog:
             self.m = 0
 
     def _reduce(self, blk: np.ndarray, w: np.ndarray, rows) -> None:
-        """Accumulate a block (m instants, rows, 5 columns; terrain samples (m, rows, 16)) into the sums of ``rows``."""
-        dlc = self._tire(blk, w)
-        v = np.concatenate([dlc, blk[..., 4:5], load_transfer(dlc, self.F0)], axis=-1)
-        self.sq[rows] += (v * v).sum(axis=0)
-        self.peak[rows] = np.maximum(self.peak[rows], np.abs(v).max(axis=0))
-        self.lift[rows] += (dlc <= -1.0).sum(axis=0)
-        self.n[rows] += blk.shape[0]
+        """Accumulate a block (m instants, rows, 5 columns; terrain increments (m, rows, 8)) into the
+        sums of ``rows`` (written for few passes over the block: no stacked temporaries)."""
+        m, r = blk.shape[0], blk.shape[1]
+        f = self._f_dyn(blk[..., :4], w)
+        f *= self.inv_F0
+        if f.min() <= -1.0:  # a tire off the ground in the block: DLC = -1 there
+            self.lift[rows] += (f <= -1.0).sum(axis=0)
+            np.maximum(f, -1.0, out=f)
+        phi = blk[..., 4]
+        ltr = np.empty((m, r, 2))
+        for j, (left, right) in enumerate(_AXLES):
+            fl = (f[..., left] + 1.0) * self.F0[left]
+            fr = (f[..., right] + 1.0) * self.F0[right]
+            s_ = fl + fr
+            np.divide(fl - fr, s_, out=ltr[..., j], where=s_ > 0.0)
+            ltr[..., j][~(s_ > 0.0)] = 1.0
+        sq, pk = self.sq, self.peak
+        for c0, x in ((0, f), (5, ltr)):
+            k = x.shape[-1]
+            sq[rows, c0:c0 + k] += np.einsum("mrk,mrk->rk", x, x)
+            pk[rows, c0:c0 + k] = np.maximum(pk[rows, c0:c0 + k], np.maximum(x.max(axis=0), -x.min(axis=0)))
+        sq[rows, 4] += np.einsum("mr,mr->r", phi, phi)
+        pk[rows, 4] = np.maximum(pk[rows, 4], np.maximum(phi.max(axis=0), -phi.min(axis=0)))
+        self.n[rows] += m
 
     def reset(self, rows) -> None:
         """Rows ``rows`` start an episode."""
