@@ -126,12 +126,14 @@ def check_study(storage_spec, name, seed, tmp):
         assert ua["seeds"] == {"run": seed, "sampler": trial_seed(seed, t.number)}
         assert ua["git"] and ua["algo"] == "ppo" and action_of_wrappers(ua["hyperparams"].get("env_wrapper"))[0] == t.params["action_param"]
         run = Path(ua["run_dir"])
-        log = np.genfromtxt(run / "eval_log.csv", delimiter=",", names=True)
-        log = np.atleast_1d(log)
+        import pandas as pd
+
+        log = pd.read_csv(run / "eval_log.csv")
+        a8 = log["A8 [m/s^2]"].to_numpy()  # (the metric vocabulary's column, torsioride_env.metrics.csv_column)
         # every report is the run's validation A(8) at that step (eval_log.csv: 6 significant digits)
         assert sorted(t.intermediate_values) == [int(s) for s in log["timesteps"]]
-        np.testing.assert_allclose([t.intermediate_values[int(s)] for s in log["timesteps"]], log["A8"], rtol=1e-5)
-        assert np.all((log["A8"] > 0.1) & (log["A8"] < 10))  # m/s^2, a ride on rough ground
+        np.testing.assert_allclose([t.intermediate_values[int(s)] for s in log["timesteps"]], a8, rtol=1e-5)
+        assert np.all((a8 > 0.1) & (a8 < 10))  # m/s^2, a ride on rough ground
         cfg = json.loads((run / "config.json").read_text())
         assert cfg["origin"] == {"study": name, "trial": t.number} and cfg["seed"] == seed
         assert cfg["hyperparams"]["learning_rate"] == t.params["learning_rate"]
