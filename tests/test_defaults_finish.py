@@ -155,7 +155,7 @@ def test_numeric_options_refuse_non_finite(value, tmp_path, capsys):
 
     for main, opt, rest in ((train, "--speed-kmh", ["--out", tmp_path / "o"]),
                             (train, "--timesteps", ["--out", tmp_path / "o"]),
-                            (evaluate, "--speed-kmh", []), (evaluate, "--bound-seconds", []),
+                            (evaluate, "--speed-kmh", []), (evaluate, "--cost-limit", ["--cost", "tire_load"]),
                             (evaluate, "--episode-s", [])):
         assert main([f"{opt}={value}", *map(str, rest)]) == 2
         err = lines_of(capsys.readouterr().err)

@@ -23,7 +23,8 @@ was evaluated).  The verdict is "beats" only where the paired interval excludes 
 "worse" where it lies above 0, otherwise "tie": no ranking is claimed inside the noise.
 ``--versus NAME`` adds the paired change against that controller (from the files' per-terrain
 A(8), :func:`agents.evaluation.stats.paired_change` with ``agg="rms"``, seeded).  The track of a row is the
-observation its controller ran on: ``sensors`` or ``state`` (oracle).
+observation its controller ran on: ``sensors`` or ``state`` (oracle).  Files whose controllers
+carry the objectives (road holding, roll, travel, energy) get a second table of them.
 
 ``--agents FILE`` (repeatable): ``evaluate.py --runs ... --aggregate --json`` files (several
 training seeds per group); each group becomes a row of the table whose set-up and terrains it
@@ -33,13 +34,13 @@ over the runs of each run's rms over the terrains, and every interval is a two-l
 covers the spread over training seeds as well as over terrains.
 
 The figure: one panel per file (three per row), a bar per controller (change against passive, %) with its paired
-95 % interval as error bar; bars whose interval excludes 0 are filled, ties hatched.
+95 % interval as error bar, and below it a panel of the changes against ``--versus`` (default ``lqg``) on
+its own scale; bars whose interval excludes 0 are filled (Okabe-Ito colours), ties hatched; 300 dpi.
 """
 
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import sys
 from pathlib import Path
@@ -50,6 +51,9 @@ from agents.benchmark.suites import STATS_SEED
 from agents.evaluation import stats
 from torsioride_env.checks import one_line
 from torsioride_env.files import atomic_write
+
+from agents.benchmark.bars import figure_panels
+from torsioride_env import metrics
 
 
 def load(path) -> dict:
@@ -209,7 +213,8 @@ def markdown(docs: list[dict], versus: str | None = None) -> str:
             "(paired for changes); \"beats\" only where the paired interval excludes 0, else \"tie\". "
             "Gap closed: share of the passive -> bound gap (n/a: bound not evaluated). Rows \"NAME (R seeds)\": "
             "R training seeds, A(8) the mean over seeds, intervals over seeds and terrains (two-level bootstrap).")
-    return "\n\n".join(parts) + "\n\n" + note + "\n"
+    second = objectives_markdown(docs)
+    return "\n\n".join(parts) + "\n\n" + note + "\n" + ("\n" + second if second else "")
 
 
 # ---- the generated pages: results/ -> README.md table, docs/benchmark.md, the figure ----------------
@@ -468,57 +473,46 @@ def write_pages(results=RESULTS, readme=README, page=PAGE, fig=FIGURE, check: bo
     return stale
 
 
-
-def figure(docs: list[dict], path) -> None:
-    """Bars of the change against passive with paired 95 % intervals, one panel per file."""
+def figure(docs: list[dict], path, versus: str | None = "lqg") -> None:
+    """Bars of the change against passive with paired 95 % intervals, one panel per file, and below
+    each the changes against ``versus``."""
     panels = []
     for d in docs:
         c = d.get("config", {})
         panels.append((f"axle {c.get('axle', '?')}, {c.get('load', '?')}, track {c.get('obs') or c.get('obs_mode') or '?'}, "
                        f"{len(c.get('terrain_seeds') or c.get('seeds') or [])} terrains",
-                       rows(d) + d.get("agent_rows", [])))
-    figure_panels(panels, path)
+                       rows(d, versus) + d.get("agent_rows", [])))
+    figure_panels(panels, path, versus=versus)
 
 
-def figure_panels(panels: list[tuple[str, list[dict]]], path, note: str = "") -> None:
-    """One panel per (title, rows): a bar per row but passive (change against passive, %) with its
-    paired 95 % interval; green where it beats passive, red where worse, hatched for a tie."""
-    import matplotlib
+#: the second table's metrics (torsioride_env.metrics names)
+OBJECTIVE_COLUMNS = ("road_holding.dlc_rms", "road_holding.dlc_peak", "road_holding.lift_off_share",
+                     "roll.angle_rms_rad", "roll.ltr_rms", "roll.ltr_peak", "travel.rms_rad", "travel.peak_rad",
+                     "energy.damper_power_mean_W", "energy.damper_energy_J")
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    ncol = min(3, len(panels))
-    nrow = -(-len(panels) // ncol)
-    fig, axs = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.8 * nrow + (0.3 if note else 0)), squeeze=False)
-    for ax in axs.flat[len(panels):]:
-        ax.set_visible(False)
-    for ax, (name, panel_rows) in zip(axs.flat, panels):
-        rs = [r for r in panel_rows if r["name"] != "passive" and r.get("change") is not None]
-        x = np.arange(len(rs))
-        m = np.array([r["change"]["mean"] for r in rs])
-        ci = [r["change"]["ci"] or [r["change"]["mean"]] * 2 for r in rs]
-        err = np.array([[mi - c[0] for mi, c in zip(m, ci)], [c[1] - mi for mi, c in zip(m, ci)]]).reshape(2, -1)
-        colors = ["tab:green" if r["verdict"] == "beats" else "tab:red" if r["verdict"] == "worse" else "0.7"
-                  for r in rs]
-        bars = ax.bar(x, m, yerr=err, capsize=3, color=colors, edgecolor="k", lw=0.6)
-        for b, r in zip(bars, rs):
-            if r["verdict"] == "tie":
-                b.set_hatch("//")
-        ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_xticks(x, [r["name"] for r in rs], rotation=60, ha="right", fontsize=8)
-        ax.set_ylabel("A(8) change vs passive, %")
-        ax.set_title(name, fontsize=8)
-        ax.grid(True, axis="y", alpha=0.3)
-    fig.suptitle("TorsioRide benchmark: change of A(8) against passive, paired 95 % CI "
-                 "(green: beats, red: worse, hatched: tie)", fontsize=8)
-    if note:
-        fig.text(0.5, 0.005, note, ha="center", va="bottom", fontsize=6)
-    fig.tight_layout(rect=(0, 0.03 if note else 0, 1, 1))
-    buf = io.BytesIO()
-    fig.savefig(buf, format=Path(path).suffix.lstrip(".").lower() or "png", dpi=120)
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+def objectives_markdown(docs: list[dict]) -> str:
+    """The second table of every file whose controllers carry the objectives: road holding, roll,
+    travel and energy per controller (:mod:`torsioride_env.metrics`); "" when no file does."""
+    cols = [metrics.BY_NAME[m] for m in OBJECTIVE_COLUMNS]
+    parts = []
+    for d in docs:
+        ctrl = {n: r for n, r in d["controllers"].items() if metrics.lookup(r, "road_holding.dlc_rms") is not None}
+        if not ctrl:
+            continue
+        lines = [f"**{title(d)}: road holding, roll, travel, energy**", "",
+                 "| controller | " + " | ".join(f"`{m.name}` {m.unit}" for m in cols) + " |",
+                 "|---|" + "---|" * len(cols)]
+        for n, r in ctrl.items():
+            vals = [metrics.lookup(r, m.name) for m in cols]
+            lines.append(f"| `{n}` | " + " | ".join("n/a" if v is None else (f"{v:.0f}" if m.unit in ("W", "J")
+                                                                             else f"{v:.4g}")
+                                                     for v, m in zip(vals, cols)) + " |")
+        parts.append("\n".join(lines))
+    if not parts:
+        return ""
+    return "\n\n".join(parts) + ("\n\nPer controller over the terrains: rms values the rms, peaks the largest, shares and "
+                                  "energies the mean (definitions: torsioride_env/metrics.py).\n")
 
 
 def main(argv=None) -> int:
@@ -554,7 +548,11 @@ def main(argv=None) -> int:
             print(f"wrote {args.out}", file=sys.stderr)
         if args.figure:
             Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
-            figure(docs, args.figure)
+            versus = args.versus or "lqg"
+            if versus != args.versus:  # the figure's lower panels: the agents' changes against lqg as well
+                docs = [{k: v for k, v in d.items() if k != "agent_rows"} for d in docs]
+                attach_agents(docs, [_load_agg(f) for f in args.agents], versus)
+            figure(docs, args.figure, versus)
             print(f"wrote {args.figure}", file=sys.stderr)
     except (ValueError, OSError) as e:
         print(f"{p.prog}: error: {one_line(e)}", file=sys.stderr)

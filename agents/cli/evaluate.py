@@ -25,9 +25,11 @@ import numpy as np
 
 from agents.benchmark.aggregate import main_aggregate
 from agents.benchmark.grid import main_grid
+from agents.benchmark.pareto import sweep as pareto_sweep
+from agents.benchmark.pareto import write_pareto
 from agents.benchmark.suites import POLICY_ENV_KEYS, controller_results, policy_env_overrides, run_controllers  # noqa: F401 (POLICY_ENV_KEYS re-exported)
 from agents.benchmark.yardsticks import add_bound, track_label, yardstick_report
-from agents.evaluation.episodes import format_table
+from agents.evaluation.episodes import cost_summary, format_objectives, format_table, policy_label, relabel
 from agents.evaluation.outputs import check_paths, write_npz, write_requested
 from agents.evaluation.spec import EvaluationSpec
 from agents.learning.policies import load_policy
@@ -38,6 +40,7 @@ from torsioride_env import paper
 from torsioride_env.checks import number_option, one_line, short
 from torsioride_env.control.registry import BUILTIN
 from torsioride_env.envs.config import AXLES  # the environment's own lists
+from torsioride_env.metrics import COSTS
 from torsioride_env.params import LOADS
 from torsioride_env.sb3 import EVAL_SEED_BASE
 
@@ -85,6 +88,17 @@ def parse_args(argv, prog: str = "torsioride-evaluate"):
     p.add_argument("--aggregate", action="store_true", help="rliable aggregate of the --runs groups over seeds")
     p.add_argument("--baseline", default=None, metavar="NAME",
                    help="--aggregate: probability of improvement over this group or built-in controller")
+    p.add_argument("--pareto", default=None, metavar="PATH.{pdf,svg,png}",
+                   help="the trade-off: constant damping 0.1x-10x nominal (15 levels) and every evaluated controller, "
+                        "A(8) against road_holding.dlc_rms and travel.rms_rad; the numbers in STEM.csv")
+    p.add_argument("--cost", default=None, choices=tuple(COSTS),
+                   help="constrained task: the environment's cost signal (with --cost-limit); the JSON reports each "
+                        "controller's episode cost and whether it keeps the limit")
+    p.add_argument("--cost-limit", type=float, default=None, metavar="L",
+                   help="the cost's limit: DLC (1) for tire_load, rad for travel, LTR (1) for roll")
+    p.add_argument("--label", default=None, metavar="NAME",
+                   help="name of the --policy agent in the tables and files (default: pretrained:FOLDER or the "
+                        "run folder's name)")
     p.add_argument("--trust-pickle", action="store_true",
                    help="allow a policy folder's pickled files (old format: they can run arbitrary code)")
     return p.parse_args(argv)
@@ -106,6 +120,13 @@ def _check_args(args) -> str | None:
         return "--aggregate needs --runs GLOB and --runs needs --aggregate"
     if args.baseline is not None and not args.aggregate:
         return "--baseline applies to --aggregate only"
+    if (args.cost is None) != (args.cost_limit is None):
+        return "--cost and --cost-limit go together"
+    err = number_option(args.cost_limit, "--cost-limit", 0)
+    if err:
+        return err
+    if args.label is not None and args.policy is None:
+        return "--label names the --policy agent: give --policy"
     for name, v in (("--speed-kmh", args.speed_kmh), ("--episode-s", args.episode_s)):
         err = number_option(v, name, 0, low_open=True)
         if err:
@@ -187,16 +208,29 @@ def evaluate(spec: EvaluationSpec, names, prog: str = "torsioride-evaluate") -> 
     run = run_controllers([n for n in names if n != "bound"], base, seeds, policy, design, record_seat=record,
                           jobs=spec.jobs, log=log, track=spec.track, record_schedules=want_bound)
     bound_record = add_bound(run, base, spec.track, seeds, spec.bound_iterations, log) if want_bound else None
+    label = policy_label(spec, names) if policy is not None else None
+    if label is not None:
+        relabel(run, "policy", label)
     results = controller_results(run)
     bound_arrays = None
     if bound_record is not None:
         bound_arrays = {"actions": bound_record.pop("actions"), "cmd": bound_record.pop("cmd")}
         results["bound"]["bound"] = bound_record
+    if spec.cost is not None:
+        for n, r in results.items():
+            r["cost"] = cost_summary(run["episodes"][n], spec.cost, spec.cost_limit)
     tracks = dict(run.get("obs_modes", {}))
-    config = spec.to_record(run["config"], envs=run["envs"], statistics=STATISTICS_NOTE)
+    config = spec.to_record(run["config"], envs=run["envs"], statistics=STATISTICS_NOTE, policy_label=label)
     print(f"TorsioRide-v0 axle={spec.axle} load={spec.load}, {spec.episodes} evaluation terrains "
           f"(seeds {seeds[0]}..{seeds[-1]}), track {track_label(spec.track)}")
     print(yardstick_report(results, tracks, config, spec.track, format_table))
+    print(format_objectives(results))
+    if spec.pareto:
+        c = run["config"]
+        title = f"axle={spec.axle}, {spec.load}, {c.speed_kmh:g} km/h, {spec.episodes} terrains"
+        log("constant-damping sweep (--pareto) ...")
+        for path in write_pareto(spec.pareto, pareto_sweep(base, seeds, log=log), results, title):
+            print(f"wrote {path}")
     if spec.json is not None and bound_arrays is not None:  # the bound's commanded schedules, to replay them
         npz = Path(spec.json).with_name(Path(spec.json).stem + "_bound.npz")
         write_npz(npz, seeds=np.array(seeds), cmd=bound_arrays["cmd"], actions=bound_arrays["actions"])

@@ -14,7 +14,7 @@ from agents.evaluation.design import parse_design
 from agents.evaluation.episodes import eval_seeds
 
 #: the output files of an evaluation, by option name
-OUTPUTS = ("json", "csv", "plot", "export_signals")
+OUTPUTS = ("json", "csv", "plot", "export_signals", "pareto")
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,10 @@ class EvaluationSpec:
     csv: str | None = None
     plot: str | None = None
     export_signals: str | None = None
+    pareto: str | None = None  #: the constant-damping trade-off figure (and its .csv)
+    cost: str | None = None  #: the constrained task's cost (torsioride_env.metrics.COSTS)
+    cost_limit: float | None = None
+    label: str | None = None  #: the name of the --policy agent in the tables
     meta: dict | None = None  #: provenance of the result files (command, commit, date, hardware)
 
     @classmethod
@@ -52,7 +56,8 @@ class EvaluationSpec:
                    policy=args.policy, trust_pickle=bool(args.trust_pickle), jobs=int(args.jobs),
                    bound_iterations=args.bound_iterations, grid=args.grid, runs=tuple(args.runs or ()),
                    aggregate=bool(args.aggregate), baseline=args.baseline, json=args.json, csv=args.csv,
-                   plot=args.plot, export_signals=args.export_signals,
+                   plot=args.plot, export_signals=args.export_signals, pareto=args.pareto, cost=args.cost,
+                   cost_limit=args.cost_limit, label=args.label,
                    meta=getattr(args, "meta", None))
 
     @property
@@ -63,6 +68,8 @@ class EvaluationSpec:
             kw["speed_kmh"] = self.speed_kmh
         if self.episode_s is not None:
             kw["episode_s"] = self.episode_s
+        if self.cost is not None:
+            kw.update(cost=self.cost, cost_limit=self.cost_limit)
         return kw
 
     @property
