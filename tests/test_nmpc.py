@@ -166,10 +166,37 @@ def test_nmpc_batch_equals_single():
     assert single["A8"] == res[1]["A8"]
 
 
+def test_nmpc_plan_lowers_the_horizon_cost():
+    """Each solve ends at a plan whose model cost is below that of its warm start."""
+    env = gym.make("TorsioRide-v0", axle="both", obs_mode="state", episode_s=1.0, max_episode_steps=100)
+    c = NMPC(env, horizon=30, iterations=6)
+    obs, _ = env.reset(seed=20002)
+    costs = []
+    solve = c._solve
+
+    def spy(x0, w, a0, u0):
+        plan = solve(x0, w, a0, u0)
+        inp = c.hm.inputs(w)
+        J = [hz.cost_grad(c.hm, inp, x0, c.lo + u * c.span, a0, c.lo, c.lag, c.n_sub, c.travel, grad=False)[0]
+             for u in (u0, plan)]
+        costs.append(J)
+        return plan
+
+    c._solve = spy
+    for _ in range(15):
+        obs, *_ = env.step(c(obs))
+    J = np.array(costs)
+    assert len(J) == 15 and np.all(J[:, 1] <= J[:, 0]) and np.any(J[:, 1] < 0.99 * J[:, 0])
+
+
+@pytest.mark.slow
 def test_nmpc_below_lqg_on_a_tuning_terrain():
-    """On 3 s of a tuning terrain (both axles, sensors track) the planned damping rides better than lqg."""
-    kw = dict(axle="both", obs_mode="sensors", episode_s=3.0, max_episode_steps=300)
-    venv = make_vec_env(1, **kw)
-    a_lqg = run_episodes(make_controller("lqg", venv), kw, [20000], venv=venv)["episodes"][0]["A8"]
-    a_n = run_episodes(make_controller("nmpc", venv), kw, [20000], venv=venv)["episodes"][0]["A8"]
-    assert a_n < 0.97 * a_lqg
+    """On 10 s of a tuning terrain (both axles, sensors track) the planned damping rides better than lqg."""
+    from threadpoolctl import threadpool_limits
+
+    kw = dict(axle="both", obs_mode="sensors", episode_s=10.0, max_episode_steps=1000)
+    with threadpool_limits(limits=1, user_api="blas"):
+        venv = make_vec_env(1, **kw)
+        a_lqg = run_episodes(make_controller("lqg", venv), kw, [20000], venv=venv)["episodes"][0]["A8"]
+        a_n = run_episodes(make_controller("nmpc", venv), kw, [20000], venv=venv)["episodes"][0]["A8"]
+    assert a_n < 0.95 * a_lqg
