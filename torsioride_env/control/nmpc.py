@@ -30,8 +30,12 @@ Every control step t, for every vehicle:
    actuator lag from the applied damping now):
 
        J = (1/H) sum_k [ sum_a wts_a a_w,a(t + k + 1)^2 + w_travel sum_b max(0, |theta_b| - r_travel)^2 ]
+           + (w_terminal / (H h)) [x_H; z]' P [x_H; z]
 
-   ``theta_b`` the bar rotations (the model has no end stops; the penalty keeps the plan
+   (the last term only where :data:`W_TERMINAL` > 0: the value of ``lqg``'s LQR, P from the CARE
+   on the model with the terrain shaping filter, of the state at the horizon's end with the
+   elevations held, per second, divided by the control period h to the units of the stage sum;
+   the constant z' P_zz z is dropped), ``theta_b`` the bar rotations (the model has no end stops; the penalty keeps the plan
    inside ``r_travel`` = :data:`TRAVEL_SHARE` of the end-stop clearance).  L-BFGS-B (scipy) with
    the box, at most ``iterations`` iterations, in the scaled variables u = (cmd - Ct_min) /
    (Ct_max - Ct_min), warm-started from the previous plan shifted by one step (its last command
