@@ -52,6 +52,7 @@ nav:
   - Model: model.md
   - Parameters: parameters.md
   - Controllers: controllers.md
+  - "Long-horizon MPC and the bound": controllers_nmpc.md
   - Training: training.md
   - Evaluation and benchmark:
       - Evaluation: evaluation.md

@@ -138,7 +138,7 @@ def make_problem(model_or_d, links, ct_bounds, record, dt: float, control_period
     if w.ndim != 2 or w.shape[1] != 8 or (w.shape[0] - 1) % n_sub or w.shape[0] < n_sub + 1:
         raise ValueError(f"terrain samples must be (K n_sub + 1, 8) with n_sub={n_sub}, got {w.shape}")
     d = _discrete(model_or_d, bars, ct_min, dt)
-    ns, nb = d.ns, len(bars)
+    ns = d.ns
     x0 = np.asarray(x0, float)
     if x0.shape != (ns,):
         raise ValueError(f"x0 must have shape ({ns},), got {x0.shape}")
@@ -251,7 +251,7 @@ def gradient(P: BoundProblem, fw: dict) -> np.ndarray:
     mu = Gt^T lam, nu = (I - G^T D)^-1 mu, dJ/dD += s nu, and without lift-off
     dJ/dx = Phi^T lam + M1^T U^T lam (= Phi^T lam + R1^T D nu); on a step with a tire off the
     ground also - Ctf^T diag(F < 0) (Gl^T lam + (W^-1 GlR)^T U^T lam)."""
-    X, S, lifted, dC, mats, ks = fw["X"], fw["S"], fw["lifted"], fw["dC"], fw["mats"], fw["ks"]
+    X, S, lifted, mats, ks = fw["X"], fw["S"], fw["lifted"], fw["mats"], fw["ks"]
     ns, nb, n_sub, K = P.d.ns, P.nb, P.n_sub, P.K
     nm = mats["nm"]
     T = K * n_sub

@@ -269,7 +269,6 @@ def advance(m: HorizonModel, x: np.ndarray, w: np.ndarray, c_mean: np.ndarray) -
     """One control step of a batch: reduced states ``x`` (N, ns), terrain samples ``w`` (N, n_sub + 1, 8),
     mean applied damping ``c_mean`` minus Ct_min per link ``dC`` (N, nl).  Returns the states (N, ns)."""
     x = np.asarray(x, float)
-    N = x.shape[0]
     dB = np.repeat(np.asarray(c_mean, float), 2, axis=1)
     Winv = np.linalg.inv(np.eye(m.nb)[None] - m.G[None] * dB[:, None, :])
     nm = m.nm
