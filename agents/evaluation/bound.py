@@ -51,7 +51,7 @@ from scipy.optimize import minimize
 
 from torsioride_env import iso2631
 from torsioride_env.control.face import ct_bounds, env_config
-from torsioride_env.control.horizon import HorizonModel, cost_grad
+from torsioride_env.control.horizon import HorizonModel, cost_grad, lag_apply  # noqa: F401 (the lag with its adjoint below)
 from torsioride_env.model import RideModel
 from torsioride_env.simulate import DiscreteRide
 
@@ -439,21 +439,8 @@ def applied_damping(env, controller, seed: int) -> tuple[np.ndarray, float]:
 
 
 # ---------------------------------------------------------------------------------- commands through the lag
-def lag_apply(cmd: np.ndarray, c0, lag_mean: float, lag_end: float) -> np.ndarray:
-    """Applied damping (K, nl), the mean over each control step as the env's physics uses it, of
-    the commanded damping ``cmd`` (K, nl) through the env's first-order actuator from the applied
-    damping ``c0`` at the episode start (``RideConfig.lag_weights``; (0, 0): no lag)."""
-    cmd = np.asarray(cmd, float)
-    out = np.empty_like(cmd)
-    a = np.asarray(c0, float).copy()
-    for k in range(len(cmd)):
-        out[k] = cmd[k] + (a - cmd[k]) * lag_mean
-        a = cmd[k] + (a - cmd[k]) * lag_end
-    return out
-
-
 def lag_adjoint(g: np.ndarray, lag_mean: float, lag_end: float) -> np.ndarray:
-    """dJ/dcmd (K, nl) from dJ/d(applied) ``g`` (K, nl): the transpose of :func:`lag_apply`."""
+    """dJ/dcmd (K, nl) from dJ/d(applied) ``g`` (K, nl): the transpose of :func:`torsioride_env.control.horizon.lag_apply`."""
     out = np.empty_like(g)
     p = np.zeros(g.shape[1])  # dJ/d(lag state at the end of step k)
     for k in range(len(g) - 1, -1, -1):

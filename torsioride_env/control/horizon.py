@@ -148,7 +148,9 @@ def _c(a):
 
 
 def lag_apply(cmd, c0, lag_mean: float, lag_end: float) -> np.ndarray:
-    """Mean applied damping per control step (H, nl) of the commands ``cmd`` (H, nl) from ``c0``."""
+    """Applied damping (H, nl), the mean over each control step as the env's physics uses it, of
+    the commanded damping ``cmd`` (H, nl) through the env's first-order actuator from the applied
+    damping ``c0`` (``RideConfig.lag_weights``; (0, 0): no lag), N m s/rad."""
     cmd = np.asarray(cmd, float)
     out = np.empty_like(cmd)
     a = np.asarray(c0, float).copy()
