@@ -30,7 +30,7 @@ def evaluated(tmp_path_factory):
 
 def test_csv_one_row_per_controller_and_terrain(evaluated):
     import pandas as pd
-    df = pd.read_csv(evaluated["csv"])
+    df = pd.read_csv(evaluated["csv"], float_precision="round_trip")  # the file holds repr(float): exact
     doc = json.loads(evaluated["json"].read_text())["controllers"]
     assert len(df) == 3 * 2 and set(df["controller"]) == set(doc) == {"passive", "add", "skyhook"}
     for col in (["A8 [m/s^2]", "a_v [m/s^2]", "axle", "load", "obs_mode", "seed", "road_holding.dlc_rms [1]",
