@@ -36,6 +36,7 @@ import time
 import gymnasium as gym
 
 import torsioride_env  # noqa: F401  (registers TorsioRide-v0)
+from agents.runs.provenance import cpu_model
 
 #: the configurations measured: (label, keyword arguments of TorsioRide-v0)
 CONFIGS = (
@@ -48,16 +49,7 @@ CONFIGS = (
 
 def hardware() -> str:
     """One line: CPU model, logical CPUs, OS and Python."""
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{os.cpu_count()}-core {model} ({platform.system()} {platform.machine()}, Python {platform.python_version()})"
+    return f"{os.cpu_count()}-core {cpu_model()} ({platform.system()} {platform.machine()}, Python {platform.python_version()})"
 
 
 def _time_single(env, seconds, action, n_min=200):

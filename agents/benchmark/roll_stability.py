@@ -16,13 +16,11 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import os
-import platform
 import sys
 from pathlib import Path
 
 from agents.evaluation.episodes import eval_seeds, make_vec_env, run_episodes, summarise
-from agents.runs.provenance import git_revision
+from agents.runs.provenance import git_revision, hardware_line
 from torsioride_env import metrics
 
 SETUPS = ("front", "rear", "both")
@@ -52,17 +50,6 @@ class Passive:
         return {"name": "passive"}
 
 
-def hardware() -> str:
-    """One line: CPU model and the cores this process may use."""
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count()}-core {model}"
 
 
 def measure(episodes: int, log=None) -> dict:
@@ -119,7 +106,7 @@ def main(argv=None) -> int:
         return 2
     res = measure(args.episodes, log=lambda m: print(m, file=sys.stderr, flush=True))
     header = {"command": "python -m agents.benchmark.roll_stability " + " ".join(argv if argv is not None else sys.argv[1:]),
-              "commit": git_revision(), "date": datetime.date.today().isoformat(), "hardware": hardware(),
+              "commit": git_revision(), "date": datetime.date.today().isoformat(), "hardware": hardware_line(),
               "episodes": args.episodes}
     text = markdown(res, header)
     if args.out:
